@@ -1,0 +1,1 @@
+"""matplotlib figures for the notebooks, one submodule per topic (e.g. ``litebot.viz.rotations``)."""
