@@ -51,7 +51,7 @@ def draw_frames(ax, R_WB, axis=None, length=1.0, labels=("W", "B"), title=None):
     return ax
 
 
-def draw_sphere_points(ax, points, title=None, size=1.0, colour="tab:blue"):
+def draw_sphere_points(ax, points, title=None, size=1.0, colour="tab:blue", view_elevation=30.0):
     """Scatter unit vectors on a 3-D axes, over a faint wireframe of the unit sphere.
 
     Parameters
@@ -63,6 +63,8 @@ def draw_sphere_points(ax, points, title=None, size=1.0, colour="tab:blue"):
     size : float, optional
         Marker size in points^2.
     colour : str, optional
+    view_elevation : float, optional
+        Camera elevation in degrees; looking down near a pole (e.g. 75) shows bunching there.
 
     Returns
     -------
@@ -75,6 +77,7 @@ def draw_sphere_points(ax, points, title=None, size=1.0, colour="tab:blue"):
                       np.sin(elevation), color="grey", linewidth=0.3, alpha=0.5)
     ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=size, color=colour, depthshade=False)
     _square_axes(ax, 1.0)
+    ax.view_init(elev=view_elevation)
     if title:
         ax.set_title(title)
     return ax
