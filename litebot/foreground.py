@@ -1,0 +1,167 @@
+"""Foreground from depth alone: fit the dominant plane (the table) and keep what stands on it.
+
+A stand-in for the segmentation map of thesis 5.2 that a real RGB-D camera can also provide: the
+mask can restrict keypoint detection (``detect(image, mask=fg.mask)``) or serve as a label map
+for :func:`litebot.matching.segmentation_filter`.
+
+The plane is fitted by RANSAC on a random subsample of the valid pixels (seeded, a bounded number
+of hypotheses, all evaluated at once), refined by least squares on its inliers, and then every
+pixel is classified by its height above the plane, computed straight from the depth map without
+building the (H, W, 3) point cloud.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from litebot.camera import valid_depth
+from litebot.lifting import DepthError, check_depth
+
+
+@dataclass(frozen=True)
+class Foreground:
+    """Pixels standing above the dominant plane.
+
+    Attributes
+    ----------
+    mask : ndarray of bool, shape (H, W)
+        True where the surface lies more than ``margin`` above the plane, on the camera's side.
+    normal : ndarray of shape (3,)
+        Unit normal of the plane in the camera frame, pointing towards the camera.
+    offset : float
+        ``d`` in ``normal . p_C + d = 0``, metres; ``d > 0`` is the camera's height above the plane.
+    inlier_share : float
+        Share of the valid pixels within ``inlier_distance`` of the plane.
+    height : ndarray of shape (H, W), float32
+        Signed height of each pixel's surface above the plane, metres (NaN where depth is invalid).
+    seconds : float
+        Wall time.
+    message : str
+        Why it failed, when it did.
+
+    Falsy when no plane was found.
+    """
+
+    mask: np.ndarray
+    normal: np.ndarray
+    offset: float
+    inlier_share: float
+    height: np.ndarray
+    seconds: float
+    message: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.message
+
+
+def _fail(shape, start, message) -> Foreground:
+    return Foreground(np.zeros(shape, bool), np.array([0.0, 0.0, -1.0]), 0.0, 0.0,
+                      np.full(shape, np.nan, np.float32), time.perf_counter() - start, message)
+
+
+def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
+                          margin: float = 0.005, inlier_distance: float = 0.003,
+                          iterations: int = 64, sample: int = 2000, min_inlier_share: float = 0.1,
+                          rng=0) -> Foreground:
+    """Mask of what stands more than ``margin`` above the dominant plane of a depth map.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (H, W), float
+        Metric depth, metres along the optical axis.
+    K : ndarray of shape (3, 3)
+        Intrinsics.
+    far : float
+        Far plane, metres; depths at it are background.
+    margin : float
+        Height above the plane a pixel needs to count as foreground, metres (default 5 mm).
+    inlier_distance : float
+        RANSAC inlier distance to the plane, metres.
+    iterations : int
+        Number of plane hypotheses (bounded, evaluated at once).
+    sample : int
+        Number of valid pixels the plane is fitted on.
+    min_inlier_share : float
+        A plane holding fewer of the valid pixels than this is not "dominant": the result fails.
+    rng : int or numpy.random.Generator
+        Seed for the subsample and the hypotheses.
+
+    Returns
+    -------
+    Foreground
+        Falsy, with a message, when every pixel is background or no dominant plane exists.
+
+    Raises
+    ------
+    DepthError
+        Depth that is not a float (H, W) array, or K not (3, 3).
+
+    Examples
+    --------
+    >>> from litebot.camera import intrinsics
+    >>> K = intrinsics(64, 64, 60.0)
+    >>> depth = np.full((64, 64), 0.8, np.float32)
+    >>> depth[20:40, 20:40] = 0.75                       # a 5 cm box on a table facing the camera
+    >>> fg = foreground_from_depth(depth, K)
+    >>> bool(fg), int(fg.mask.sum()), fg.normal.round(3).tolist()
+    (True, 400, [-0.0, -0.0, -1.0])
+    """
+    start = time.perf_counter()
+    depth = check_depth(depth)
+    if np.shape(K) != (3, 3):
+        raise DepthError(f"K must be a (3, 3) intrinsic matrix, got shape {np.shape(K)}")
+    K = np.asarray(K, float)
+    rng = np.random.default_rng(rng)
+    h, w = depth.shape
+    valid = valid_depth(depth, far)
+    n_valid = int(valid.sum())
+    if n_valid < 3:
+        return _fail(depth.shape, start, f"all-background depth: only {n_valid} pixels nearer than "
+                     f"the far plane ({far} m); is the camera looking at the table?")
+
+    # Per-pixel ray (x/z, y/z); a point is z * ray, so heights need no (H, W, 3) cloud.
+    a = ((np.arange(w) + 0.5 - K[0, 2]) / K[0, 0]).astype(np.float32)
+    b = ((np.arange(h) + 0.5 - K[1, 2]) / K[1, 1]).astype(np.float32)
+
+    # Subsample valid pixels: draw at random, keep the valid ones (cheap when most are valid).
+    draw = rng.integers(0, h * w, size=4 * sample)
+    idx = draw[valid.ravel()[draw]][:sample]
+    if len(idx) < min(sample, n_valid) // 2:
+        idx = rng.choice(np.flatnonzero(valid), size=min(sample, n_valid), replace=False)
+    rows, cols = np.divmod(idx, w)
+    z = depth[rows, cols].astype(float)
+    pts = np.stack([a[cols] * z, b[rows] * z, z], axis=1)
+
+    # RANSAC: planes through random triples, all scored at once on the subsample.
+    tri = pts[rng.integers(0, len(pts), size=(iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(normals, axis=1)
+    good = norm > 1e-12
+    if not good.any():
+        return _fail(depth.shape, start, "degenerate depth: the sampled points are collinear")
+    normals = normals[good] / norm[good, None]
+    offsets = -np.einsum("ki,ki->k", normals, tri[good, 0])
+    dist = np.abs(pts @ normals.T + offsets)
+    inliers = dist < inlier_distance
+    best = int(np.argmax(inliers.sum(axis=0)))
+    sel = pts[inliers[:, best]]
+
+    # Least-squares refit on the inliers: the normal is the direction of least spread.
+    centre = sel.mean(axis=0)
+    normal = np.linalg.svd(sel - centre, full_matrices=False)[2][2]
+    offset = -float(normal @ centre)
+    if offset < 0:  # orient towards the camera (the origin of C)
+        normal, offset = -normal, -offset
+
+    ray_dot = normal[0] * a[None, :] + normal[1] * b[:, None] + np.float32(normal[2])
+    with np.errstate(invalid="ignore"):
+        height = np.where(valid, depth * ray_dot + np.float32(offset), np.nan).astype(np.float32)
+        share = float((np.abs(height) < inlier_distance).sum() / n_valid)
+        mask = height > margin
+    if share < min_inlier_share:
+        return _fail(depth.shape, start, f"no dominant plane: the best plane holds {share:.0%} of the "
+                     f"valid pixels (< {min_inlier_share:.0%}); is the table in view?")
+    return Foreground(mask, normal, offset, share, height, time.perf_counter() - start)

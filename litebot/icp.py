@@ -1,0 +1,172 @@
+"""Point-to-point ICP of demonstration foreground points onto live ones, from a fan of yaw
+hypotheses: a dense alternative to (and a check on) the keypoint alignment of thesis 3.8.
+
+Objects on a table differ mostly by a yaw about the table normal, and ICP from a single start
+falls into the nearest local minimum. We therefore start it from ``n_yaw`` yaws about the normal
+through the source centroid, run all of them together for a few coarse iterations on a small
+subsample (one k-d tree query and one stack of 3x3 SVDs per iteration for all hypotheses), and
+refine the one with the lowest trimmed residual on more points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class ICPResult:
+    """Outcome of :func:`icp`.
+
+    Attributes
+    ----------
+    X : ndarray of shape (4, 4)
+        Transform mapping source points onto the target (``X_TS``: target <- source).
+    rms : float
+        Trimmed RMS residual of the final fit, metres (``inf`` on failure).
+    iterations : int
+        Refinement iterations of the winning hypothesis.
+    hypothesis : int
+        Index of the winning yaw hypothesis (0 is the initial transform itself).
+    yaw : float
+        Its starting yaw, radians.
+    residuals : ndarray of shape (n_yaw,)
+        Trimmed RMS residual of every hypothesis after the coarse stage, metres.
+    converged : bool
+        Whether the refinement stopped on ``tolerance`` rather than on ``max_iterations``.
+    message : str
+        Why it failed, when it did. Falsy on failure.
+    """
+
+    X: np.ndarray
+    rms: float
+    iterations: int
+    hypothesis: int
+    yaw: float
+    residuals: np.ndarray
+    converged: bool
+    message: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.message
+
+
+def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotations about one unit axis by each angle (Rodrigues), ndarray of shape (K, 3, 3)."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    angle = np.atleast_1d(np.asarray(angle, float))
+    Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
+
+
+def _kabsch_stack(src: np.ndarray, dst: np.ndarray):
+    """Best rotations and translations for stacks of pairs (K, M, 3) -> R (K, 3, 3), t (K, 3)."""
+    cs, cd = src.mean(axis=1), dst.mean(axis=1)
+    H = np.einsum("kni,knj->kij", dst - cd[:, None], src - cs[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
+    d[d == 0] = 1.0
+    U[:, :, 2] *= d[:, None]  # no reflections (thesis Algorithm 1, lines 6-9)
+    R = U @ Vt
+    return R, cd - np.einsum("kij,kj->ki", R, cs)
+
+
+def _iterate(tree, src, R, t, iterations, trim, tolerance):
+    """Run ICP on K hypotheses at once; return R, t, trimmed rms (K,), iterations done, converged."""
+    k, m = len(R), len(src)
+    keep = max(3, int(round(trim * m)))
+    prev = np.full(k, np.inf)
+    rms = prev
+    for it in range(1, iterations + 1):
+        moved = np.einsum("kij,nj->kni", R, src) + t[:, None]
+        dist, nn = tree.query(moved.reshape(-1, 3))
+        dist, nn = dist.reshape(k, m), nn.reshape(k, m)
+        # Trimmed ICP: fit only the `trim` share of closest pairs, so clutter and partial
+        # overlap do not drag the fit.
+        part = np.argpartition(dist, keep - 1, axis=1)[:, :keep]
+        rms = np.sqrt((np.take_along_axis(dist, part, 1) ** 2).mean(axis=1))
+        dR, dt = _kabsch_stack(np.take_along_axis(moved, part[..., None], 1),
+                               tree.data[nn[np.arange(k)[:, None], part]])
+        R = dR @ R
+        t = np.einsum("kij,kj->ki", dR, t) + dt
+        if np.all(np.abs(prev - rms) < tolerance):
+            return R, t, rms, it, True
+        prev = rms
+    return R, t, rms, iterations, False
+
+
+def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
+        n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 400,
+        coarse_iterations: int = 10, max_points: int = 2000, max_iterations: int = 30,
+        tolerance: float = 1e-6, rng=0) -> ICPResult:
+    """Align ``source`` (demonstration foreground points) onto ``target`` (live ones).
+
+    Hypothesis ``k`` starts from ``X_init`` composed with a yaw of ``2 pi k / n_yaw`` about
+    ``axis`` through the source centroid: ``p -> X_init (R_k (p - c_S) + c_S)``; ``k = 0`` is
+    ``X_init`` itself.
+
+    Parameters
+    ----------
+    source, target : ndarray of shape (N, 3) and (M, 3)
+        Points in one frame (e.g. both lifted to the world), metres.
+    X_init : ndarray of shape (4, 4), optional
+        Starting transform; by default the translation taking the source centroid onto the
+        target centroid.
+    n_yaw : int
+        Number of yaw hypotheses (1 = plain ICP from ``X_init``).
+    axis : array_like of shape (3,)
+        Yaw axis in the source frame: the table normal (world z by default).
+    trim : float
+        Share of closest pairs fitted and scored each iteration (trimmed ICP).
+    coarse_points, coarse_iterations : int
+        Subsample size and iterations of the stage that runs all hypotheses together.
+    max_points, max_iterations : int
+        Subsample size and iteration cap of the refinement of the winner; the target is
+        subsampled to ``2 * max_points``.
+    tolerance : float
+        Stop when the trimmed RMS changes by less than this, metres.
+    rng : int or numpy.random.Generator
+        Seed for the subsamples.
+
+    Returns
+    -------
+    ICPResult
+        Falsy, with a message, for fewer than 3 points on either side or non-finite points.
+    """
+    source = np.asarray(source, float).reshape(-1, 3)
+    target = np.asarray(target, float).reshape(-1, 3)
+    fail = None
+    if len(source) < 3 or len(target) < 3:
+        fail = (f"ICP needs at least 3 points a side, got {len(source)} source and {len(target)} "
+                "target points; is the object in the foreground mask?")
+    elif not (np.isfinite(source).all() and np.isfinite(target).all()):
+        fail = "non-finite points: drop invalid depth before ICP"
+    if fail:
+        return ICPResult(np.eye(4), float("inf"), 0, 0, 0.0, np.zeros(0), False, fail)
+    rng = np.random.default_rng(rng)
+
+    def subsample(p, n):
+        return p if len(p) <= n else p[rng.choice(len(p), n, replace=False)]
+
+    tree = cKDTree(subsample(target, 2 * max_points))
+    c_s = source.mean(axis=0)
+    if X_init is None:
+        X_init = np.eye(4)
+        X_init[:3, 3] = target.mean(axis=0) - c_s
+    X_init = np.asarray(X_init, float)
+    yaws = 2 * np.pi * np.arange(n_yaw) / n_yaw
+    Rk = axis_angle_matrix(axis, yaws)
+    R0 = X_init[:3, :3] @ Rk                                      # (K, 3, 3)
+    t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
+
+    R, t, coarse_rms, _, _ = _iterate(tree, subsample(source, coarse_points), R0, t0,
+                                      coarse_iterations, trim, tolerance)
+    best = int(np.argmin(coarse_rms))
+    R, t, rms, its, converged = _iterate(tree, subsample(source, max_points), R[best:best + 1],
+                                         t[best:best + 1], max_iterations, trim, tolerance)
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R[0], t[0]
+    return ICPResult(X, float(rms[0]), its, best, float(yaws[best]), coarse_rms, converged)

@@ -1,0 +1,346 @@
+"""The simulated world: the thesis's scene (3.1.1), its renderers, and the robot protocol.
+
+``World`` implements :class:`litebot.robot.Robot` (capture, ee_pose, move_to, open and close the
+gripper), so the pipeline runs on it as it would on a real arm. Object poses, the ground truth,
+are read only through :meth:`World.object_pose`, which only tasks and evaluation call.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pkgutil
+import sys
+import time
+import warnings
+from typing import Dict, Optional
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from ..camera import CameraModel, depth_buffer_to_metres, matrix_to_gl, view_matrix_from_pose
+from ..robot import Observation
+from ..rotations import euler_xyz_to_quat, pose_to_matrix
+from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
+from . import objects as _objects
+from .panda import Panda
+
+TABLE_POSITION = [0.6, 0.0, -0.2]
+TABLE_TOP_Z = 0.426  # metres: where objects rest (measured from the table's AABB)
+TABLE_GREY = [0.6, 0.6, 0.6, 1.0]
+
+# The wrist camera in the hand frame H: 6 cm along the hand's x, 3 cm below its flange plane,
+# looking along the gripper (+z of H). Its origin must stay >= 1 cm off the planes of the hand's
+# faces: with it in the hand's z = 0 plane TinyRenderer took 3.5-12 s a frame.
+X_HC = np.array([
+    [0.0, -1.0, 0.0, 0.06],
+    [1.0, 0.0, 0.0, 0.0],
+    [0.0, 0.0, 1.0, 0.03],
+    [0.0, 0.0, 0.0, 1.0],
+])
+
+# Over-the-shoulder view for pictures and animations (not seen by the pipeline).
+SHOULDER_EYE = [1.35, -0.95, 1.15]
+SHOULDER_TARGET = [0.35, 0.0, 0.5]
+
+RENDERERS = ("auto", "egl", "tiny")
+
+
+class RendererError(RuntimeError):
+    """The renderer asked for cannot be used here."""
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence what PyBullet's C code prints (EGL banners) while keeping Python's stdout."""
+    try:
+        fd = sys.__stdout__.fileno()
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _load_egl(client: int) -> bool:
+    loader = pkgutil.get_loader("eglRenderer")
+    if loader is None:
+        return False
+    with _quiet_stdout():
+        plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=client)
+    return plugin >= 0
+
+
+class World:
+    """The thesis's scene in its own PyBullet client.
+
+    Plane, ``table/table.urdf`` at ``[0.6, 0, -0.2]`` turned 90 degrees about z, the fixed-base
+    Franka Panda at the origin, objects dropped onto the table. Several worlds in one process
+    never share state: each has its own client id.
+
+    Parameters
+    ----------
+    gui : bool
+        Open PyBullet's window (``p.GUI``) instead of running headless (``p.DIRECT``).
+    renderer : {"auto", "egl", "tiny"}
+        ``"egl"``: PyBullet's EGL plugin (software OpenGL here, ~3-5x faster than TinyRenderer);
+        ``"tiny"``: TinyRenderer; ``"auto"``: EGL when it loads. :attr:`renderer` says which
+        was taken. Colours differ between the two, so demonstrations record their renderer.
+    image_size : int or (int, int)
+        Wrist camera size in pixels, as ``size`` or ``(width, height)``; 1024 in the thesis.
+    table : {"wood", "grey"}
+        Keep the table's wood texture (the harder background) or render it flat grey as in the
+        thesis's images.
+    time_step : float
+        Physics time step in seconds.
+
+    Examples
+    --------
+    >>> with World(image_size=64) as world:
+    ...     obs = world.capture()
+    >>> obs.rgb.shape, obs.depth.dtype
+    ((64, 64, 3), dtype('float32'))
+    """
+
+    def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
+                 table: str = "wood", time_step: float = 1.0 / 240.0):
+        if renderer not in RENDERERS:
+            raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
+        if table not in ("wood", "grey"):
+            raise ValueError(f"table must be 'wood' or 'grey', got {table!r}")
+        width, height = (image_size, image_size) if np.isscalar(image_size) else image_size
+        self.camera = CameraModel(width, height, fov_deg=60.0, near=0.01, far=10.0)
+        with _quiet_stdout():
+            self.client = p.connect(p.GUI if gui else p.DIRECT)
+        self.gui = gui
+        self.renderer = "tiny"
+        if gui:
+            self.renderer = "egl"  # the GUI's own OpenGL context serves the hardware path
+        elif renderer in ("auto", "egl"):
+            # the plugin must come before any URDF, else frames come out blank
+            if _load_egl(self.client):
+                self.renderer = "egl"
+            elif renderer == "egl":
+                self.close()
+                raise RendererError(
+                    "the EGL renderer did not load; install Debian's libegl1 libegl-mesa0 "
+                    "libgl1-mesa-dri (make setup does), or pass renderer='tiny'")
+        # shadows must be off before the first render
+        p.configureDebugVisualizer(p.COV_ENABLE_SHADOWS, 0, physicsClientId=self.client)
+        if gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
+        p.setGravity(0, 0, -9.81, physicsClientId=self.client)
+        p.setTimeStep(time_step, physicsClientId=self.client)
+        self.time_step = time_step
+        self.plane = p.loadURDF("plane.urdf", physicsClientId=self.client)
+        self.table = p.loadURDF("table/table.urdf", TABLE_POSITION,
+                                list(euler_xyz_to_quat([0.0, 0.0, np.pi / 2])), useFixedBase=True,
+                                physicsClientId=self.client)
+        self.table_style = table
+        if table == "grey":
+            for link in range(-1, p.getNumJoints(self.table, physicsClientId=self.client)):
+                p.changeVisualShape(self.table, link, textureUniqueId=-1, rgbaColor=TABLE_GREY,
+                                    physicsClientId=self.client)
+        self.robot = Panda(self.client)
+        self.objects: Dict[str, _objects.SceneObject] = {}
+        self.distractors: list = []
+        self.trial: Optional[Trial] = None
+        self.settle_report: dict = {}
+
+    # -- life cycle --------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnect the world's clients. Safe to call twice."""
+        if getattr(self, "robot", None) is not None:
+            self.robot.close()
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- scene -------------------------------------------------------------------------------
+    @classmethod
+    def from_trial(cls, trial: Trial = DEFAULT_TRIAL, settle_s: float = 2.0, **kwargs) -> "World":
+        """Build a trial's scene: drop its objects and distractors and let them settle.
+
+        ``settle_report`` then says, per object, whether it stayed on the table.
+        """
+        world = cls(**kwargs)
+        try:
+            for spec in trial.objects:
+                world.add_object(spec)
+            for spec in trial.distractors:
+                world.add_object(spec, role="distractor")
+            world.trial = trial
+            world.settle(settle_s)
+        except Exception:
+            world.close()
+            raise
+        return world
+
+    def add_object(self, spec: ObjectSpec, role: str = "object") -> _objects.SceneObject:
+        """Drop an object at ``spec``'s pose. The first object of a name is the task's object."""
+        obj = _objects.place(spec, self.client, role)
+        if role == "object" and spec.name not in self.objects:
+            self.objects[spec.name] = obj
+        else:
+            self.distractors.append(obj)
+        return obj
+
+    def all_objects(self):
+        return list(self.objects.values()) + self.distractors
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            p.stepSimulation(physicsClientId=self.client)
+
+    def settle(self, max_s: float = 2.0, tol: float = 1e-3) -> dict:
+        """Step until every object is at rest (at most ``max_s`` seconds); report who fell off."""
+        bodies = [b for o in self.all_objects() for b in o.bodies]
+        for i in range(int(max_s / self.time_step)):
+            self.step()
+            if i > 24 and i % 12 == 0:
+                speed = max((np.linalg.norm(p.getBaseVelocity(b, physicsClientId=self.client)[0])
+                             for b in bodies), default=0.0)
+                if speed < tol:
+                    break
+        self.settle_report = {
+            o.name if o.role == "object" else f"{o.name} (distractor)": {
+                "on_table": all(p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0][2]
+                                > TABLE_TOP_Z - 0.02 for b in o.bodies)}
+            for o in self.all_objects()}
+        return self.settle_report
+
+    def object_pose(self, name: str, index: int = 0) -> np.ndarray:
+        """Ground truth X_WO of a task object (the ``index``-th body of a domino line).
+
+        Only tasks and evaluation may read this; the pipeline must not.
+        """
+        if name not in self.objects:
+            raise KeyError(f"no object {name!r} in this world; it has {sorted(self.objects)}")
+        pos, quat = p.getBasePositionAndOrientation(self.objects[name].bodies[index],
+                                                    physicsClientId=self.client)
+        return pose_to_matrix(pos, quat)
+
+    # -- the robot protocol ------------------------------------------------------------------
+    def ee_pose(self) -> np.ndarray:
+        """End-effector pose X_WE (link 11, ``panda_grasptarget``), ndarray of shape (4, 4)."""
+        return self.robot.ee_pose()
+
+    def move_to(self, X_WE: np.ndarray, teleport: bool = False, steps: Optional[int] = None) -> None:
+        """Move the end effector to ``X_WE`` (motor control along a Cartesian path, or at once).
+
+        Raises
+        ------
+        UnreachableError
+            When no joint solution is within 1 mm and 0.5 degrees; the arm does not move.
+        """
+        if teleport:
+            self.robot.teleport(X_WE)
+        else:
+            self.robot.move(X_WE, steps=steps)
+
+    def open_gripper(self) -> None:
+        self.robot.set_gripper(False)
+
+    def close_gripper(self) -> None:
+        self.robot.set_gripper(True)
+
+    @property
+    def gripper_closed(self) -> bool:
+        return self.robot.gripper_closed
+
+    def camera_pose(self) -> np.ndarray:
+        """Pose of the wrist camera X_WC (OpenCV frame: x right, y down, z along the gripper)."""
+        return self.robot.hand_pose() @ X_HC
+
+    def capture(self) -> Observation:
+        """One wrist RGB-D capture at the current pose.
+
+        Returns
+        -------
+        Observation
+            rgb (H, W, 3) uint8, metric depth (H, W) float32, segmentation (H, W) int32 (body ids,
+            -1 for background), view and projection matrices, K, X_WC, X_WE and the renderer.
+        """
+        X_WC = self.camera_pose()
+        return self.render(X_WC, self.camera, X_WE=self.ee_pose())
+
+    def render(self, X_WC: np.ndarray, camera: CameraModel, X_WE=None) -> Observation:
+        """Render the scene from any camera pose (the wrist camera, or a view for pictures)."""
+        view = view_matrix_from_pose(X_WC)
+        proj = camera.projection
+        renderer = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
+        t0 = time.perf_counter()
+        w, h, rgba, buf, seg = p.getCameraImage(
+            camera.width, camera.height, matrix_to_gl(view), matrix_to_gl(proj), renderer=renderer,
+            shadow=0, physicsClientId=self.client)[:5]
+        seconds = time.perf_counter() - t0
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(h, w),
+                                       camera.near, camera.far)
+        seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
+        return Observation(rgb=rgb, depth=depth, segmentation=seg, view=view, projection=proj,
+                           K=camera.K, X_WC=np.asarray(X_WC, dtype=float),
+                           X_WE=np.eye(4) if X_WE is None else X_WE, renderer=self.renderer,
+                           near=camera.near, far=camera.far, meta={"render_seconds": seconds})
+
+    def shoulder_view(self, size=(480, 360)) -> np.ndarray:
+        """An over-the-shoulder picture of the scene, rgb (H, W, 3) uint8, for figures and GIFs."""
+        eye, target = np.array(SHOULDER_EYE), np.array(SHOULDER_TARGET)
+        z = target - eye
+        z /= np.linalg.norm(z)
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        X_WV = np.eye(4)
+        X_WV[:3, :3] = np.stack([x, y, z], axis=1)
+        X_WV[:3, 3] = eye
+        cam = CameraModel(size[0], size[1], fov_deg=45.0, near=0.05, far=5.0)
+        return self.render(X_WV, cam).rgb
+
+
+def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
+    """An end-effector pose looking straight down, ``height`` metres above the world origin's
+    plane, placed so the wrist camera's optical axis passes through ``target_xy`` on the table.
+
+    Parameters
+    ----------
+    target_xy : (float, float)
+        Point on the table to centre in the wrist view, metres.
+    height : float
+        End-effector height in the world, metres.
+    yaw : float
+        Rotation of the hand about the vertical, radians (0: hand x along world x).
+    """
+    R = np.array(p.getMatrixFromQuaternion(list(euler_xyz_to_quat([np.pi, 0.0, yaw])))).reshape(3, 3)
+    X_WE = np.eye(4)
+    X_WE[:3, :3] = R
+    # the camera hangs off the hand: shift the end effector so the optical axis hits the target
+    X_EC = np.linalg.inv(_X_HE) @ X_HC
+    offset = R @ X_EC[:3, 3]
+    X_WE[:3, 3] = [target_xy[0] - offset[0], target_xy[1] - offset[1], height]
+    return X_WE
+
+
+# grasp target E relative to the hand H: 10.5 cm along the hand's z (panda.urdf)
+_X_HE = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.105], [0, 0, 0, 1.0]])
