@@ -149,7 +149,9 @@ def _solve(P, Q, weights, method, with_scale, rank_tol) -> Alignment:
     # the transposed H would give the inverse rotation.
     H = (Pc * wv[:, None]).T @ Qc
     R, sigma, S = _rotation(H)
-    if sigma[1] <= rank_tol * sigma[0] or sigma[0] <= 1e-300:
+    # sqrt(var_P var_Q) bounds sigma_1 (Cauchy-Schwarz): a yardstick that does not vanish with H.
+    spread = np.sqrt((wv @ (Pc ** 2).sum(axis=1)) * (wv @ (Qc ** 2).sum(axis=1)))
+    if sigma[1] <= rank_tol * spread:
         return _failure(
             "rank-deficient covariance: P and Q vary together along fewer than two directions, so "
             "the matches do not determine a rotation; check the matching (are these the same "
