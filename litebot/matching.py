@@ -437,7 +437,7 @@ def match_pipeline(f_live: Features, f_demo: Features, *, cross_check: bool = Tr
     use_gms : bool
         Run :func:`gms` with ``gms_params`` (with_rotation, with_scale, threshold_factor).
     seg_live, seg_demo, seg_background
-        Passed to :func:`segmentation_filter`.
+        Passed to :func:`segmentation_filter`; each map must have its image's (H, W).
     use_outlier_filter : bool
         Run :func:`outlier_filter` with ``outlier_params`` (threshold, max_share); its full result
         is in ``details["outlier"]``.
@@ -467,6 +467,11 @@ def match_pipeline(f_live: Features, f_demo: Features, *, cross_check: bool = Tr
         mask = gms(result, **(gms_params or {}))
         result = result.with_stage("gms", mask, time.perf_counter() - t0)
     if seg_live is not None and seg_demo is not None:
+        for name, seg, shape in (("seg_live", seg_live, f_live.image_shape),
+                                 ("seg_demo", seg_demo, f_demo.image_shape)):
+            if np.shape(seg)[:2] != tuple(shape):
+                raise ShapeError(f"{name} has shape {np.shape(seg)} but its image is {tuple(shape)}; "
+                                 "a label map must be rendered with its image")
         t0 = time.perf_counter()
         mask = segmentation_filter(result.uv_live, result.uv_demo, seg_live, seg_demo, seg_background)
         result = result.with_stage("segmentation", mask, time.perf_counter() - t0)
