@@ -99,8 +99,8 @@ def _iterate(tree, src, R, t, iterations, trim, tolerance):
 
 
 def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
-        n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 400,
-        coarse_iterations: int = 10, max_points: int = 2000, max_iterations: int = 30,
+        n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 300,
+        coarse_iterations: int = 8, max_points: int = 1000, max_iterations: int = 20,
         tolerance: float = 1e-6, rng=0) -> ICPResult:
     """Align ``source`` (demonstration foreground points) onto ``target`` (live ones).
 
