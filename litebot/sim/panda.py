@@ -159,7 +159,7 @@ class PandaKinematics:
         if posture:
             q = np.array(p.calculateInverseKinematics(
                 self.body, EE_LINK, pos, quat, lowerLimits=LOWER.tolist(), upperLimits=UPPER.tolist(),
-                jointRanges=(UPPER - LOWER).tolist(), restPoses=q.tolist(), maxNumIterations=100,
+                jointRanges=(UPPER - LOWER).tolist(), restPoses=self.rest.tolist(), maxNumIterations=100,
                 residualThreshold=1e-5, physicsClientId=self.client))
             q = np.clip(q, LOWER, UPPER)
             q[7:] = fingers

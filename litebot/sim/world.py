@@ -40,6 +40,8 @@ X_HC = np.array([
     [0.0, 0.0, 0.0, 1.0],
 ])
 
+HAND_LINK_FACES_MARGIN = 0.01  # metres the camera origin keeps from the hand's face planes
+
 # Over-the-shoulder view for pictures and animations (not seen by the pipeline).
 SHOULDER_EYE = [1.35, -0.95, 1.15]
 SHOULDER_TARGET = [0.35, 0.0, 0.5]
@@ -151,6 +153,11 @@ class World:
                 p.changeVisualShape(self.table, link, textureUniqueId=-1, rgbaColor=TABLE_GREY,
                                     physicsClientId=self.client)
         self.robot = Panda(self.client)
+        # The arm stands at the table's edge, its shoulder below the table top: the thesis's layout.
+        # Its base and first links would otherwise scrape the edge and stall joint 1 (seen with the
+        # hand low over the far side), so they do not collide with the table they are clamped to.
+        for link in (-1, 0, 1, 2):
+            p.setCollisionFilterPair(self.robot.body, self.table, link, -1, 0, physicsClientId=self.client)
         self.objects: Dict[str, _objects.SceneObject] = {}
         self.distractors: list = []
         self.trial: Optional[Trial] = None
@@ -162,7 +169,8 @@ class World:
         if getattr(self, "robot", None) is not None:
             self.robot.close()
         if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
+            with _quiet_stdout():
+                p.disconnect(self.client)
         self.client = None
 
     def __enter__(self):
@@ -291,9 +299,10 @@ class World:
         proj = camera.projection
         renderer = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
         t0 = time.perf_counter()
-        w, h, rgba, buf, seg = p.getCameraImage(
-            camera.width, camera.height, matrix_to_gl(view), matrix_to_gl(proj), renderer=renderer,
-            shadow=0, physicsClientId=self.client)[:5]
+        with _quiet_stdout():
+            w, h, rgba, buf, seg = p.getCameraImage(
+                camera.width, camera.height, matrix_to_gl(view), matrix_to_gl(proj), renderer=renderer,
+                shadow=0, physicsClientId=self.client)[:5]
         seconds = time.perf_counter() - t0
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
         depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(h, w),

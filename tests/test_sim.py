@@ -1,0 +1,176 @@
+"""The simulated world: IK accuracy, motion, gripper, camera, renderers, tasks."""
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from litebot.camera import project_points
+from litebot.robot import Observation, Robot
+from litebot.rotations import euler_xyz_to_quat, pose_to_matrix
+from litebot.scenes import parse_trial
+from litebot.sim import UnreachableError, World, start_pose, tasks
+from litebot.sim.panda import pose_error
+from litebot.sim.world import X_HC, HAND_LINK_FACES_MARGIN
+
+# The thesis's five demonstration scenes (issue 3).
+DEMO_SCENES = {"lego": ([0.6, 0.0], 0.0), "mug": ([0.5, -0.05], 0.0), "ball": ([0.6, 0.0], np.pi / 3),
+               "jenga": ([0.41, -0.1], np.pi / 2), "domino": ([0.5, 0.0], 0.0)}
+
+
+def scene(task, xy, yaw, **kw):
+    z = 0.455 if task == "domino" else 0.45
+    trial = parse_trial({"id": task, "task": task,
+                         "objects": [{"name": task, "position": [xy[0], xy[1], z], "euler": [0, 0, yaw]}]})
+    return World.from_trial(trial, **kw)
+
+
+@pytest.fixture(scope="module")
+def world():
+    with World(image_size=128) as w:
+        yield w
+
+
+def reachable_targets(n, seed=0):
+    """Poses over the table in the arm's reach, pointing down: tilt up to 0.3 rad, yaw +-90 deg,
+    high enough that a tilted hand clears the table."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        x = rng.uniform(0.3, 0.6)
+        position = [x, rng.uniform(-0.2, 0.2), rng.uniform(0.5, 0.82 - 0.5 * x)]
+        euler = [np.pi + rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi / 2, np.pi / 2)]
+        out.append(pose_to_matrix(position, euler_xyz_to_quat(euler)))
+    return out
+
+
+def test_world_implements_the_robot_protocol(world):
+    assert isinstance(world, Robot)
+
+
+def test_ik_reaches_50_targets_under_motor_control(world):
+    worst = (0.0, 0.0)
+    for X in reachable_targets(50):
+        world.move_to(X)
+        err_p, err_a = pose_error(world.ee_pose(), X)
+        worst = (max(worst[0], err_p), max(worst[1], err_a))
+    assert worst[0] < 1e-3 and np.rad2deg(worst[1]) < 0.5, worst
+
+
+def test_teleport_is_exact(world):
+    for X in reachable_targets(5, seed=1):
+        world.move_to(X, teleport=True)
+        err_p, err_a = pose_error(world.ee_pose(), X)
+        assert err_p < 1e-4 and err_a < 1e-3
+
+
+def test_unreachable_target_raises_with_residual(world):
+    before = world.robot.joints()
+    X = pose_to_matrix([1.5, 0.0, 0.5], euler_xyz_to_quat([np.pi, 0, 0]))
+    with pytest.raises(UnreachableError, match="mm") as e:
+        world.move_to(X)
+    assert e.value.position_error > 0.1
+    np.testing.assert_allclose(world.robot.joints(), before, atol=1e-6)  # nothing moved
+
+
+def test_capture_contents(world):
+    world.move_to(start_pose([0.55, 0.0], 0.65), teleport=True)
+    obs = world.capture()
+    assert isinstance(obs, Observation)
+    assert obs.rgb.shape == (128, 128, 3) and obs.rgb.dtype == np.uint8
+    assert obs.depth.shape == (128, 128) and obs.depth.dtype == np.float32
+    assert obs.segmentation.shape == (128, 128)
+    assert obs.renderer == world.renderer
+    np.testing.assert_allclose(obs.X_WC, world.robot.hand_pose() @ X_HC)
+    # the camera hangs 7.5 cm above the end effector: the table top (z=0.426) is ~0.3 m away
+    assert abs(obs.depth[64, 64] - (obs.X_WC[2, 3] - 0.426)) < 0.01
+
+
+def test_camera_origin_clear_of_hand_faces(world):
+    """TinyRenderer took 3.5-12 s a frame with the camera in the hand's z=0 plane."""
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    X[:3, 3] = [0.45, 0.0, 0.6]
+    world.move_to(X, teleport=True)
+    X_WH = world.robot.hand_pose()
+    lo, hi = p.getAABB(world.robot.body, 8, physicsClientId=world.client)
+    corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])])
+    X_HW = np.linalg.inv(X_WH)
+    box = corners @ X_HW[:3, :3].T + X_HW[:3, 3]
+    p_HC = X_HC[:3, 3]
+    clearance = np.concatenate([np.abs(p_HC - box.min(0)), np.abs(p_HC - box.max(0)), [abs(p_HC[2])]])
+    assert np.min(clearance) >= HAND_LINK_FACES_MARGIN
+
+
+def test_projected_object_lands_on_its_pixels():
+    with scene("ball", [0.55, 0.0], 0.0, image_size=256) as w:
+        w.move_to(start_pose([0.55, 0.0], 0.65), teleport=True)
+        obs = w.capture()
+        top = w.object_pose("ball")[:3, 3] + [0, 0, 0.03]  # top of the 3 cm ball
+        uv, z = project_points(top[None], obs.K, obs.X_WC)
+        col, row = np.floor(uv[0]).astype(int)
+        assert obs.segmentation[row, col] == w.objects["ball"].body
+        assert abs(obs.depth[row, col] - z[0]) < 2e-3
+
+
+def test_worlds_do_not_share_state():
+    with World(image_size=32) as a, World(image_size=32) as b:
+        assert a.client != b.client
+        a.move_to(start_pose([0.5, 0.1], 0.6), teleport=True)
+        b.move_to(start_pose([0.4, -0.1], 0.7), teleport=True)
+        assert np.linalg.norm(a.ee_pose()[:3, 3] - b.ee_pose()[:3, 3]) > 0.1
+
+
+def test_renderers_agree_on_depth_and_segmentation():
+    with scene("jenga", [0.5, 0.0], 0.3, image_size=128, renderer="tiny") as tiny, \
+            scene("jenga", [0.5, 0.0], 0.3, image_size=128, renderer="auto") as auto:
+        if auto.renderer != "egl":
+            pytest.skip("EGL renderer not available here")
+        for w in (tiny, auto):
+            w.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+        a, b = tiny.capture(), auto.capture()
+        assert (a.renderer, b.renderer) == ("tiny", "egl")
+        assert np.median(np.abs(a.depth - b.depth)) < 1e-3
+        assert np.mean(a.segmentation == b.segmentation) > 0.99
+
+
+def test_gripper_holds_while_moving():
+    with scene("jenga", [0.45, 0.0], 0.0, image_size=32) as w:
+        X = tasks.grasp_pose(w, "jenga")
+        above = X.copy()
+        above[2, 3] += 0.1
+        w.move_to(above)
+        w.move_to(X)
+        w.close_gripper()
+        assert 0.04 < w.robot.gripper_width() < 0.06  # closed on the 5 cm block, not through it
+        for dx, dy in [(0.0, 0.0), (-0.08, 0.1), (0.05, -0.1)]:
+            Y = X.copy()
+            Y[:3, 3] += [dx, dy, 0.15]
+            w.move_to(Y)
+            held = w.object_pose("jenga")[:3, 3]
+            assert np.linalg.norm(held - w.ee_pose()[:3, 3]) < 0.02
+
+
+@pytest.mark.parametrize("task", sorted(DEMO_SCENES))
+def test_scripted_ground_truth_solves_each_task(task):
+    xy, yaw = DEMO_SCENES[task]
+    with scene(task, xy, yaw, image_size=32) as w:
+        assert all(v["on_table"] for v in w.settle_report.values())
+        tasks.scripted_solution(w, task)
+        outcome = tasks.check(w, task)
+        assert outcome, outcome.message
+
+
+def test_checks_fail_when_nothing_is_done():
+    with scene("lego", [0.55, 0.0], 0.0, image_size=32) as w:
+        assert not tasks.check(w, "lego")
+    with scene("domino", [0.5, 0.0], 0.0, image_size=32) as w:
+        assert not tasks.check(w, "domino")
+
+
+def test_bad_world_arguments():
+    from litebot.camera import CameraConfigError
+    from litebot.sim import RendererError
+    with pytest.raises(CameraConfigError):
+        World(image_size=0)
+    with pytest.raises(RendererError):
+        World(renderer="vulkan")
