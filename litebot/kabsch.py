@@ -273,13 +273,15 @@ def _batched_rotations(P3: np.ndarray, Q3: np.ndarray) -> tuple:
 
 def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005,
                   iterations: int = 200, rng=0, solver: str = "modified",
-                  weights: np.ndarray | None = None, rank_tol: float = 1e-9) -> Alignment:
+                  weights: np.ndarray | None = None, rank_tol: float = 1e-9,
+                  score_points: int = 500) -> Alignment:
     """RANSAC over minimal 3-pair samples, then a refit on the inliers with ``solver``.
 
     Each of ``iterations`` random triples gives a rotation about its centroids (all at once, as a
     stack of 3x3 SVDs); a pair is an inlier of a hypothesis when ``|p - (R (q - q_bar) + p_bar)|``
-    is below ``inlier_distance_m``. The hypothesis with the most inliers wins, the solver is
-    refitted on its inliers, and the inliers are re-counted under the refit. With an inlier share
+    is below ``inlier_distance_m``. The hypothesis with the most inliers (counted on a subset of
+    ``score_points`` pairs) wins, the solver is refitted on its inliers, and the inliers are
+    re-counted under the refit. With an inlier share
     ``s`` the chance that no triple is clean is ``(1 - s^3)^iterations``: 200 iterations leave
     ``1e-21`` at ``s = 0.6`` and ``3e-12`` at ``s = 0.5``.
 
@@ -297,6 +299,9 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
         The refit; decides the meaning of ``t`` as in :class:`Alignment`.
     weights : ndarray of shape (N,), optional
         Used in the refit (weighted Kabsch).
+    score_points : int
+        Hypotheses are ranked on a random subset of this many pairs; the winner's inliers are
+        then counted on all pairs.
 
     Returns
     -------
@@ -316,16 +321,19 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     samples = _distinct_triples(rng, idx, iterations)
     R, p_bar, q_bar = _batched_rotations(P[samples], Q[samples])
     Pv, Qv = P[idx], Q[idx]
-    best, best_count = None, -1
-    for start in range(0, iterations, 64):  # chunks bound memory at 64 x N x 3
-        stop = min(start + 64, iterations)
-        pred = np.einsum("kij,knj->kni", R[start:stop], Qv[None] - q_bar[start:stop, None]) \
-            + p_bar[start:stop, None]
-        inl = ((pred - Pv[None]) ** 2).sum(axis=2) < inlier_distance_m ** 2
-        counts = inl.sum(axis=1)
-        k = int(np.argmax(counts))
-        if counts[k] > best_count:
-            best_count, best = int(counts[k]), inl[k]
+    # Hypothesis k predicts p = R_k q + c_k with c_k = p_bar_k - R_k q_bar_k. Coordinate by
+    # coordinate, all hypotheses of a chunk are one (N, 3) x (3, k) product.
+    # Hypotheses are ranked on at most `score_points` pairs (a random subset), which is plenty to
+    # tell a clean triple from a contaminated one; the winner's inliers are then counted on all.
+    c = p_bar - np.einsum("kij,kj->ki", R, q_bar)
+    sub = rng.choice(n, score_points, replace=False) if n > score_points else np.arange(n)
+    d2 = np.zeros((len(sub), iterations))
+    for axis in range(3):
+        e = Qv[sub] @ R[:, axis, :].T + (c[:, axis] - Pv[sub, axis:axis + 1])
+        d2 += e * e
+    k = int(np.argmax((d2 < inlier_distance_m ** 2).sum(axis=0)))
+    best = ((Qv @ R[k].T + c[k] - Pv) ** 2).sum(axis=1) < inlier_distance_m ** 2
+    best_count = int(best.sum())
     if best_count < 3:
         return _failure(f"RANSAC found only {best_count} inliers within {inlier_distance_m} m; "
                         "raise inlier_distance_m or check the matches", len(P), n, method)
