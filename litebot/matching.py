@@ -60,7 +60,8 @@ class Matches:
     message : str
         Why no match survived, when none did.
 
-    Falsy when no candidate survives every stage.
+    ``len()`` counts the survivors of every stage (``len(m.query)`` the candidates); falsy when
+    none survives.
     """
 
     query: np.ndarray
