@@ -195,10 +195,14 @@ def brute_force(f_live: Features, f_demo: Features, cross_check: bool = True,
     start = time.perf_counter()
     matcher = cv2.BFMatcher(code, crossCheck=False)
     k = 2 if ratio is not None and len(f_demo) >= 2 else 1
-    knn = matcher.knnMatch(f_live.descriptors, f_demo.descriptors, k=k)
     # cv2 hands back DMatch objects; this one pass over them is unavoidable with its binding.
-    flat = np.array([[m.queryIdx, m.trainIdx, m.distance] + ([n.distance] if k == 2 else [])
-                     for m, *rest in knn for n in (rest or [m])], dtype=np.float64)
+    if k == 1:
+        fwd = matcher.match(f_live.descriptors, f_demo.descriptors)
+        flat = np.array([(m.queryIdx, m.trainIdx, m.distance) for m in fwd], dtype=np.float64)
+    else:  # a missing second neighbour repeats the first, which fails the ratio test
+        knn = matcher.knnMatch(f_live.descriptors, f_demo.descriptors, k=2)
+        flat = np.array([(m.queryIdx, m.trainIdx, m.distance, rest[0].distance if rest else m.distance)
+                         for m, *rest in knn], dtype=np.float64)
     query, train = flat[:, 0].astype(int), flat[:, 1].astype(int)
     result = Matches(query, train, flat[:, 2], f_live.uv[query], f_demo.uv[train],
                      shape_live=tuple(f_live.image_shape), shape_demo=tuple(f_demo.image_shape))
