@@ -25,7 +25,8 @@ class ICPResult:
     X : ndarray of shape (4, 4)
         Transform mapping source points onto the target (``X_TS``: target <- source).
     rms : float
-        Trimmed RMS residual of the final fit, metres (``inf`` on failure).
+        Trimmed RMS nearest-neighbour distance at the start of the last iteration, metres
+        (``inf`` on failure); after convergence it differs from the final fit's by < ``tolerance``.
     iterations : int
         Refinement iterations of the winning hypothesis.
     hypothesis : int
