@@ -13,9 +13,9 @@ _PANELS = {
     "rotation_panel": "rotations",
     "pixel_lift_panel": "camera",
     "recorder_panel": "recorder",
-    "keypoint_panel": "vision",
-    "matching_panel": "vision",
-    "filter_panel": "vision",
+    "keypoint_panel": "matching",
+    "matching_panel": "matching",
+    "filter_panel": "matching",
     "noise_panel": "vision",
 }
 
