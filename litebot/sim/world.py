@@ -8,6 +8,7 @@ are read only through :meth:`World.object_pose`, which only tasks and evaluation
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import pkgutil
 import sys
@@ -47,6 +48,7 @@ SHOULDER_EYE = [1.35, -0.95, 1.15]
 SHOULDER_TARGET = [0.35, 0.0, 0.5]
 
 RENDERERS = ("auto", "egl", "tiny")
+_LIBC = ctypes.CDLL(None)
 
 
 class RendererError(RuntimeError):
@@ -68,6 +70,7 @@ def _quiet_stdout():
             os.dup2(devnull.fileno(), fd)
         yield
     finally:
+        _LIBC.fflush(None)  # C's buffer, else a pipe gets the banner later
         os.dup2(saved, fd)
         os.close(saved)
 
