@@ -23,6 +23,7 @@ lab: setup
 
 bench: setup
 	$(PY) benchmarks/render.py
+	$(PY) benchmarks/ik.py
 
 clean:
 	rm -rf out .pytest_cache
