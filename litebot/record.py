@@ -1,0 +1,431 @@
+"""Recording demonstrations by jogging the arm, and replaying them (thesis 3.1.2).
+
+The thesis's recorder was driven by a game controller: the user moves the end effector in
+Cartesian world coordinates, saves the current pose as a keyframe when it is right, and can
+revert the arm to the last saved keyframe after a mistake. :class:`Recorder` is that program
+without the controller: each button of :func:`litebot.widgets.recorder_panel` (or each line of
+``data/record_demos.py``) calls one of its methods. It touches the arm only through the
+:class:`litebot.robot.Robot` protocol, as does :func:`replay`.
+
+Convention: quaternions are [x, y, z, w]; poses are 4x4 matrices in the world frame, metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from .demo import Demonstration, make_meta
+from .robot import Observation, Robot
+from .rotations import axis_angle_to_quat, matrix_to_pose, quat_to_matrix
+
+AXES = {"x": 0, "y": 1, "z": 2}
+DEFAULT_TRANSLATE_M = 0.02
+DEFAULT_ROTATE_RAD = np.radians(15.0)
+BLOCKED_M = 0.005  # measured pose this far from the commanded one: something is in the way
+REPLAY_STEPS = 200  # interpolation waypoints between keyframes, as in the thesis
+
+
+class RecorderError(RuntimeError):
+    """The recorder cannot do what was asked; the message says what to do first."""
+
+
+class NoContextError(RecorderError):
+    """Finishing a demonstration whose context (thesis 3.2.4) was never captured."""
+
+
+class NoKeyframesError(RecorderError):
+    """Finishing a demonstration with no keyframes."""
+
+
+def _unreachable_errors() -> tuple:
+    # the simulator's error, when the simulator is installed; a real arm's driver would add its own
+    try:
+        from .sim.panda import UnreachableError
+    except ImportError:  # pragma: no cover - no pybullet
+        return ()
+    return (UnreachableError,)
+
+
+@dataclass(frozen=True)
+class JogResult:
+    """What one arm motion did. Falsy when the arm did not move.
+
+    Attributes
+    ----------
+    ok : bool
+    message : str
+        What happened, or why the arm stayed put and what to try.
+    X_WE : ndarray of shape (4, 4)
+        The commanded end-effector pose after the action (unchanged on failure).
+    residual_m : float
+        Distance between the measured and the commanded end-effector position, metres.
+    """
+
+    ok: bool
+    message: str
+    X_WE: np.ndarray
+    residual_m: float = 0.0
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def jogged_pose(X_WE: np.ndarray, dp_W=(0.0, 0.0, 0.0), rotvec_E=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The pose after a jog: translated in world coordinates, rotated about its own axes.
+
+    Parameters
+    ----------
+    X_WE : ndarray of shape (4, 4)
+        Current end-effector pose.
+    dp_W : array_like of shape (3,)
+        Translation in the world frame, metres.
+    rotvec_E : array_like of shape (3,)
+        Rotation vector (axis times angle, radians) in the end effector's own frame, applied
+        about the end effector's origin: ``R_WE' = R_WE R(rotvec_E)``.
+
+    Returns
+    -------
+    ndarray of shape (4, 4)
+    """
+    X = np.array(X_WE, dtype=float)
+    rotvec = np.asarray(rotvec_E, dtype=float)
+    angle = float(np.linalg.norm(rotvec))
+    if angle > 0.0:
+        X[:3, :3] = X[:3, :3] @ quat_to_matrix(axis_angle_to_quat(rotvec / angle, angle))
+    X[:3, 3] += np.asarray(dp_W, dtype=float)
+    return X
+
+
+class Recorder:
+    """Record one demonstration by jogging an arm (thesis 3.1.2).
+
+    Capture the context first (:meth:`capture_context`, thesis 3.2.4: the scene before the
+    demonstration), then jog the end effector, open or close the gripper, and save keyframes
+    (:meth:`keyframe`); :meth:`undo` brings the arm back to the last keyframe. :meth:`finish`
+    returns the :class:`~litebot.demo.Demonstration`.
+
+    Keyframes store the commanded pose (reached within the arm's tolerance, 1 mm and 0.5 degrees
+    in the simulator), so jogs add up exactly: two presses of 2 cm are 4 cm.
+
+    Parameters
+    ----------
+    robot : Robot
+        The arm, e.g. a ``litebot.sim.World``.
+    translate_step : float
+        Metres per translation press.
+    rotate_step : float
+        Radians per rotation press.
+    steps : int, optional
+        Interpolation waypoints per motion, passed to ``robot.move_to``; None lets the robot
+        choose (1 cm / 3 degrees per waypoint in the simulator).
+
+    Attributes
+    ----------
+    context : Observation or None
+    keyframes : list of (ndarray of shape (4, 4), int)
+        Pose and gripper state (0 open, 1 closed) of each saved keyframe.
+    actions : list of dict
+        Every action taken, in order: the recipe to record the same demonstration again.
+    message : str
+        What the last action did.
+    """
+
+    def __init__(self, robot: Robot, translate_step: float = DEFAULT_TRANSLATE_M,
+                 rotate_step: float = DEFAULT_ROTATE_RAD, steps: Optional[int] = None):
+        self.robot = robot
+        self.translate_step = float(translate_step)
+        self.rotate_step = float(rotate_step)
+        self.steps = steps
+        self.target = np.array(robot.ee_pose(), dtype=float)
+        self.gripper = int(bool(getattr(robot, "gripper_closed", False)))
+        self.context: Optional[Observation] = None
+        self.keyframes: List[Tuple[np.ndarray, int]] = []
+        self.actions: List[dict] = []
+        self.message = "ready: capture the context, then jog and save keyframes"
+
+    # -- motion ------------------------------------------------------------------------------
+    def _move(self, X_WE: np.ndarray, what: str) -> JogResult:
+        try:
+            if self.steps is None:
+                self.robot.move_to(X_WE)
+            else:
+                self.robot.move_to(X_WE, steps=self.steps)
+        except _unreachable_errors() as e:
+            self.message = f"{what}: not done, the arm stayed put. {e}"
+            return JogResult(False, self.message, self.target.copy())
+        self.target = np.array(X_WE, dtype=float)
+        residual = float(np.linalg.norm(self.robot.ee_pose()[:3, 3] - self.target[:3, 3]))
+        self.message = f"{what}: end effector at {np.round(self.target[:3, 3], 3).tolist()} m"
+        if residual > BLOCKED_M:
+            self.message += (f"; it stopped {1000 * residual:.0f} mm short, something is in the way: "
+                             "undo, or jog back")
+        return JogResult(True, self.message, self.target.copy(), residual)
+
+    def jog(self, dp_W=(0.0, 0.0, 0.0), rotvec_E=(0.0, 0.0, 0.0)) -> JogResult:
+        """Move by ``dp_W`` (world frame, metres) and rotate by ``rotvec_E`` (own axes, radians).
+
+        Returns a falsy :class:`JogResult` when the pose is out of reach; the arm does not move.
+        """
+        dp, rv = [float(v) for v in dp_W], [float(v) for v in rotvec_E]
+        self.actions.append({"do": "jog", "dp_W": dp, "rotvec_E": rv})
+        return self._move(jogged_pose(self.target, dp, rv), f"jog by {np.round(dp, 4).tolist()} m, "
+                          f"{np.round(np.degrees(rv), 2).tolist()} deg")
+
+    def translate(self, axis: str, sign: int = 1, step: Optional[float] = None) -> JogResult:
+        """One press of a translation button: ``sign * step`` metres along world ``axis``."""
+        if axis not in AXES:
+            raise ValueError(f"axis must be one of {list(AXES)}, got {axis!r}")
+        dp = np.zeros(3)
+        dp[AXES[axis]] = np.sign(sign) * (self.translate_step if step is None else float(step))
+        return self.jog(dp_W=dp)
+
+    def rotate(self, axis: str, sign: int = 1, step: Optional[float] = None) -> JogResult:
+        """One press of a rotation button: ``sign * step`` radians about the end effector's own
+        ``axis`` (for a hand pointing down, +z turns it clockwise seen from above)."""
+        if axis not in AXES:
+            raise ValueError(f"axis must be one of {list(AXES)}, got {axis!r}")
+        rv = np.zeros(3)
+        rv[AXES[axis]] = np.sign(sign) * (self.rotate_step if step is None else float(step))
+        return self.jog(rotvec_E=rv)
+
+    def go_to(self, X_WE: np.ndarray) -> JogResult:
+        """Move straight to a pose (a preset, such as a start pose looking down at the table)."""
+        X_WE = np.asarray(X_WE, dtype=float)
+        self.actions.append({"do": "go_to", "X_WE": X_WE.tolist()})
+        return self._move(X_WE, "go to pose")
+
+    # -- gripper -----------------------------------------------------------------------------
+    def close_gripper(self) -> None:
+        self.actions.append({"do": "close_gripper"})
+        self.robot.close_gripper()
+        self.gripper = 1
+        self.message = "gripper closed"
+
+    def open_gripper(self) -> None:
+        self.actions.append({"do": "open_gripper"})
+        self.robot.open_gripper()
+        self.gripper = 0
+        self.message = "gripper opened"
+
+    def toggle_gripper(self) -> None:
+        """Close an open gripper, open a closed one (the panel's single gripper button)."""
+        self.open_gripper() if self.gripper else self.close_gripper()
+
+    # -- the demonstration -------------------------------------------------------------------
+    def capture_context(self) -> Observation:
+        """Capture Sigma, the wrist RGB-D image at the current pose (thesis 3.2.4).
+
+        Raises
+        ------
+        RecorderError
+            After the first keyframe: the context must show the scene before the demonstration
+            touched it. Start a new Recorder (in a fresh scene) to change it.
+        """
+        if self.keyframes:
+            raise RecorderError("the context must be captured before the first keyframe (thesis 3.2.4: "
+                                "the scene as it was when the demonstration began); start a new "
+                                "Recorder in a fresh scene to capture another")
+        self.actions.append({"do": "capture_context"})
+        self.context = self.robot.capture()
+        self.message = f"context captured at {np.round(self.target[:3, 3], 3).tolist()} m"
+        return self.context
+
+    def keyframe(self) -> int:
+        """Save the current pose and gripper state as the next keyframe; return its index."""
+        self.actions.append({"do": "keyframe"})
+        self.keyframes.append((self.target.copy(), self.gripper))
+        self.message = (f"keyframe {len(self.keyframes) - 1} saved at "
+                        f"{np.round(self.target[:3, 3], 3).tolist()} m, gripper "
+                        f"{'closed' if self.gripper else 'open'}")
+        return len(self.keyframes) - 1
+
+    def undo(self) -> JogResult:
+        """Revert the arm to the last saved keyframe, its pose and its gripper state (thesis
+        3.1.2); to the pose the context was captured from when there is no keyframe yet."""
+        self.actions.append({"do": "undo"})
+        return self._revert()
+
+    def drop_keyframe(self) -> JogResult:
+        """Forget the last keyframe and revert the arm to the one before it."""
+        if not self.keyframes:
+            self.message = "no keyframe to drop"
+            return JogResult(False, self.message, self.target.copy())
+        self.actions.append({"do": "drop_keyframe"})
+        self.keyframes.pop()
+        return self._revert()
+
+    def _revert(self) -> JogResult:
+        if self.keyframes:
+            X, g = self.keyframes[-1]
+            label = f"back to keyframe {len(self.keyframes) - 1}"
+        elif self.context is not None:
+            X, g = self.context.X_WE, self.gripper
+            label = "back to the context pose"
+        else:
+            self.message = "undo: nothing to go back to yet"
+            return JogResult(False, self.message, self.target.copy())
+        result = self._move(np.asarray(X, dtype=float), label)
+        if result and g != self.gripper:
+            self.robot.close_gripper() if g else self.robot.open_gripper()
+            self.gripper = g
+        return result
+
+    # the panel's buttons, and data/record_demos.py's recipes, by name
+    BUTTONS = ("+x", "-x", "+y", "-y", "+z", "-z", "+yaw", "-yaw", "gripper", "context",
+               "keyframe", "undo", "drop")
+
+    def press(self, button: str):
+        """Do what the panel's button ``button`` does (one of :attr:`BUTTONS`).
+
+        ``"+yaw"`` turns the hand about the vertical by ``+rotate_step`` in the world's sense
+        (anticlockwise seen from above) whichever way the hand points.
+        """
+        if button in ("+x", "-x", "+y", "-y", "+z", "-z"):
+            return self.translate(button[1], +1 if button[0] == "+" else -1)
+        if button in ("+yaw", "-yaw"):
+            return self.turn(+1 if button[0] == "+" else -1)
+        actions = {"gripper": self.toggle_gripper, "context": self.capture_context,
+                   "keyframe": self.keyframe, "undo": self.undo, "drop": self.drop_keyframe}
+        if button not in actions:
+            raise ValueError(f"unknown button {button!r}; buttons are {list(self.BUTTONS)}")
+        return actions[button]()
+
+    def turn(self, sign: int = 1, step: Optional[float] = None) -> JogResult:
+        """Yaw the hand about the world vertical through the end effector by ``sign * step``
+        radians (the rotation about its own axis that points most nearly up or down)."""
+        angle = np.sign(sign) * (self.rotate_step if step is None else float(step))
+        R = self.target[:3, :3]
+        k = int(np.argmax(np.abs(R[2])))  # the own axis closest to the vertical
+        rv = np.zeros(3)
+        rv[k] = angle * np.sign(R[2, k])
+        return self.jog(rotvec_E=rv)
+
+    def finish(self, name: str, task: str, notes: str = "", extra: Optional[dict] = None) -> Demonstration:
+        """The recorded :class:`~litebot.demo.Demonstration`.
+
+        Its metadata keeps the renderer and image size of the context, ``notes``, and in
+        ``extra["actions"]`` the action log (plus anything in ``extra``).
+
+        Raises
+        ------
+        NoContextError
+            If :meth:`capture_context` was never called.
+        NoKeyframesError
+            If no keyframe was saved.
+        """
+        if self.context is None:
+            raise NoContextError("cannot finish: no context was captured. Move the arm where the object "
+                                 "is in view and call capture_context() (the panel's 'context' "
+                                 "button) before the first keyframe")
+        if not self.keyframes:
+            raise NoKeyframesError("cannot finish: no keyframes were saved. Jog the arm through the task "
+                                   "and call keyframe() (the panel's 'keyframe' button) at each pose")
+        poses = np.stack([X for X, _ in self.keyframes])
+        gripper = np.array([g for _, g in self.keyframes])
+        extra = {**(extra or {}), "actions": list(self.actions)}
+        meta = make_meta(self.context, notes=notes, extra=extra)
+        return Demonstration.from_poses(name, task, poses, gripper, self.context, meta=meta)
+
+
+# -- replay ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What a replay did.
+
+    Attributes
+    ----------
+    reached : ndarray of shape (K, 4, 4)
+        Measured end-effector pose after each keyframe (and its gripper change).
+    errors_m : ndarray of shape (K,)
+        Distance from each keyframe's position to the position reached, metres.
+    final_X_WE : ndarray of shape (4, 4)
+    """
+
+    reached: np.ndarray
+    errors_m: np.ndarray
+    final_X_WE: np.ndarray
+
+
+def replay(demo: Demonstration, robot: Robot, steps: int = REPLAY_STEPS, from_context: bool = True,
+           keyframes=None) -> ReplayResult:
+    """Execute a demonstration's keyframes with interpolated motion (thesis 3.1.2).
+
+    Each keyframe's pose is reached along ``steps`` interpolated waypoints (positions linear,
+    orientations by slerp, in ``robot.move_to``); its gripper state is applied after the pose
+    is reached, so a keyframe that closes the gripper closes it where it was saved.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    robot : Robot
+        Needs ``move_to(X_WE, steps=...)``, ``open_gripper``, ``close_gripper`` and ``ee_pose``.
+    steps : int
+        Interpolation waypoints between consecutive keyframes (the thesis used 200).
+    from_context : bool
+        First go to the pose the context was captured from, where the demonstrator started.
+    keyframes : ndarray of shape (K, 8), optional
+        Execute these instead of ``demo.keyframes`` (e.g. a transferred trajectory).
+
+    Returns
+    -------
+    ReplayResult
+
+    Raises
+    ------
+    UnreachableError
+        From the robot, if a keyframe is out of reach (the arm stops before it).
+    """
+    from .demo import keyframes_to_poses
+
+    poses, gripper = keyframes_to_poses(demo.keyframes if keyframes is None else keyframes)
+    if from_context:
+        robot.move_to(demo.context.X_WE, steps=steps)
+    reached = []
+    for k, (X_WE, g) in enumerate(zip(poses, gripper)):
+        robot.move_to(X_WE, steps=steps)
+        if k == 0 or g != gripper[k - 1]:
+            robot.close_gripper() if g else robot.open_gripper()
+        reached.append(np.array(robot.ee_pose(), dtype=float))
+    reached = np.stack(reached)
+    errors = np.linalg.norm(reached[:, :3, 3] - poses[:, :3, 3], axis=1)
+    return ReplayResult(reached=reached, errors_m=errors, final_X_WE=reached[-1].copy())
+
+
+def pose_summary(X_WE: np.ndarray) -> str:
+    """A one-line description of a pose: position in metres, quaternion [x, y, z, w]."""
+    position, quat = matrix_to_pose(X_WE)
+    return f"p = {np.round(position, 3).tolist()} m, q = {np.round(quat, 3).tolist()}"
+
+
+def perform(recorder: Recorder, line: str):
+    """Do one line of a recording recipe, as a person at the panel would.
+
+    A recipe is the list of presses that made a demonstration, so it can be recorded again
+    (``data/record_demos.py``). A line is a button of :attr:`Recorder.BUTTONS`, optionally
+    repeated (``"-z*3"``: three presses), or a step-size setting: ``"step 0.02"`` (metres per
+    translation press) or ``"turn 15"`` (degrees per yaw press).
+
+    Returns
+    -------
+    The last press's result. A falsy :class:`JogResult` raises :class:`RecorderError`: a recipe
+    that no longer works must say so, not record something else.
+    """
+    words = line.split()
+    if len(words) == 2 and words[0] in ("step", "turn"):
+        value = float(words[1])
+        if words[0] == "step":
+            recorder.translate_step = value
+        else:
+            recorder.rotate_step = float(np.radians(value))
+        return None
+    button, _, count = line.partition("*")
+    result = None
+    for _ in range(int(count) if count else 1):
+        result = recorder.press(button.strip())
+        if isinstance(result, JogResult) and not result:
+            raise RecorderError(f"recipe line {line!r} failed: {result.message}")
+    return result
