@@ -1,0 +1,569 @@
+"""The object's motion between a demonstration capture and a live one: thesis 3.6-3.8 made accurate.
+
+The thesis's vision pipeline (3.9, Algorithm 2 lines 4-7) detects ORB keypoints on both images,
+matches them by brute force, keeps the matches GMS and the outlier filter believe (3.7.2), lifts
+both ends to world coordinates and solves the modified Kabsch-Umeyama (3.8, Algorithm 1). On
+plain simulated objects that is where it fails: the lego's studs repeat four times (4 of 84 GMS
+matches right, the rotation 87-94 degrees off) and the plain red mug has nothing to match at all
+(0 of 87 right, 22-47 degrees off); the mug's yaw is told by its handle, which is in the depth.
+
+:func:`estimate_motion` therefore runs the thesis's stages and then lets the depth decide:
+
+1. foreground from depth on both captures (:mod:`litebot.foreground`, a stand-in for the
+   segmentation map of 5.2), used as the keypoint detection mask;
+2. ORB (3.7.1), brute force with cross-check, GMS, optionally the thesis's outlier filter and a
+   segmentation filter (sim labels or the depth foreground, 5.2);
+3. lifting to the world frame with each capture's camera pose (3.8);
+4. a robust solve: RANSAC over Algorithm 1 with an inlier distance in metres, then a refit;
+5. ICP of the demonstration's object points onto the live ones, in the world frame, about the
+   table normal (world z), started from the keypoint estimate and from a fan of yaws; the keypoint
+   start is kept when the keypoints were reliable and its residual is as low as the fan's (a
+   symmetric shape such as the jenga block fits as well turned by 180 degrees; only its texture
+   tells), else the fan's best wins.
+
+The object's points are the foreground component (clustered by proximity, so a domino line is one
+object) holding most keypoint inliers, or the largest near the image centre; both clouds are
+clipped to what the other view could see, since objects may stand partly out of frame.
+
+The result ``X_motion`` maps demonstration-scene world points onto live-scene world points: the
+object's motion ``X_WO_live X_WO_demo^-1``. Moving the end effector by it is trajectory transfer.
+The demonstration's side (foreground, keypoints, object points) is computed once per
+demonstration by :func:`prepare_demo`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from litebot.camera import project_points
+from litebot.foreground import Foreground, foreground_from_depth
+from litebot.icp import ICPResult, icp
+from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
+from litebot.keypoints import THESIS_ORB, Features, detect
+from litebot.lifting import lift_matches
+from litebot.matching import Matches, brute_force, gms, outlier_filter, segmentation_filter
+
+SEGMENTATION_SOURCES = ("none", "sim", "depth")
+
+
+@dataclass(frozen=True)
+class EstimateConfig:
+    """Every threshold of :func:`estimate_motion`; the defaults are tuned for accuracy, then speed.
+
+    Attributes
+    ----------
+    method : {"orb", "sift"}
+        Keypoint detector (3.7.1).
+    features : dict
+        Detector parameters (see :func:`litebot.keypoints.detect`). Inside the foreground mask a
+        thousand ORB features cover a tabletop object; the thesis used 10,000 on the whole image.
+    mask_keypoints : bool
+        Detect only on the (dilated) depth foreground.
+    mask_dilate_px : int
+        Dilation of the detection mask, pixels: keeps corners on the object's outline.
+    cross_check : bool
+        Mutual nearest neighbours only (brute force, 3.7.2).
+    ratio : float or None
+        Lowe's ratio test, e.g. 0.8; None skips it.
+    use_gms : bool
+        Grid-based Motion Statistics (3.7.2).
+    gms : dict
+        :func:`litebot.matching.gms` parameters (with_rotation, with_scale, threshold_factor).
+    use_outlier_filter : bool
+        The thesis's outlier filter on match directions (3.7.2).
+    outlier : dict
+        Its threshold and max_share (0.05 and 30 % in the thesis).
+    segmentation : {"none", "sim", "depth"}
+        Segmentation filter (5.2): the simulator's body ids, the depth foreground, or none.
+    foreground : dict
+        :func:`litebot.foreground.foreground_from_depth` parameters (margin, ...).
+    ransac : bool
+        RANSAC over Algorithm 1 (else Algorithm 1 on every lifted match, as the thesis).
+    inlier_distance_m : float
+        RANSAC inlier distance, metres.
+    ransac_iterations : int
+        Number of RANSAC triples.
+    min_inliers : int
+        Fewer keypoint inliers than this and the keypoints are not trusted with the yaw.
+    min_inlier_share : float
+        Likewise for the inlier share of the lifted matches.
+    use_icp : bool
+        Geometric refinement with ICP on the foreground depth points.
+    n_yaw : int
+        Yaw hypotheses of the ICP fan about world z.
+    icp_points, icp_coarse_points : int
+        Source subsample of ICP's refinement and of its coarse stage over all hypotheses.
+    icp_iterations, icp_coarse_iterations : int
+        Their iteration caps.
+    icp_trim : float
+        Share of closest pairs ICP fits (trimmed ICP).
+    point_stride : int
+        Foreground pixels are lifted on a grid of this stride (subsampling the clouds).
+    cluster_m : float
+        Foreground pixels closer than about this in the image (at the object's depth) belong to
+        one object: a domino line (4 cm spacing) is one cluster.
+    covisible : bool
+        Clip each cloud to what the other camera could see under the estimate, then refine.
+    border_px : int
+        Margin of that visibility test, pixels.
+    keypoint_tolerance_m : float
+        The keypoint-started ICP is kept if its residual exceeds the fan's by at most this.
+    seed : int
+        Seed of every random subsample (RANSAC, ICP, plane fit).
+    """
+
+    method: str = "orb"
+    features: dict = field(default_factory=lambda: dict(nfeatures=1000))
+    mask_keypoints: bool = True
+    mask_dilate_px: int = 3
+    cross_check: bool = True
+    ratio: float | None = None
+    use_gms: bool = True
+    gms: dict = field(default_factory=lambda: dict(with_rotation=True, threshold_factor=6.0))
+    use_outlier_filter: bool = False
+    outlier: dict = field(default_factory=lambda: dict(threshold=0.05, max_share=0.3))
+    segmentation: str = "depth"
+    foreground: dict = field(default_factory=dict)
+    ransac: bool = True
+    inlier_distance_m: float = 0.005
+    ransac_iterations: int = 200
+    min_inliers: int = 12
+    min_inlier_share: float = 0.3
+    use_icp: bool = True
+    n_yaw: int = 12
+    icp_points: int = 500
+    icp_coarse_points: int = 150
+    icp_iterations: int = 20
+    icp_coarse_iterations: int = 8
+    icp_trim: float = 0.9
+    point_stride: int = 2
+    cluster_m: float = 0.05
+    covisible: bool = True
+    border_px: int = 4
+    keypoint_tolerance_m: float = 0.001
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.segmentation not in SEGMENTATION_SOURCES:
+            raise ValueError(f"segmentation must be one of {SEGMENTATION_SOURCES}, "
+                             f"got {self.segmentation!r}")
+
+    @property
+    def needs_foreground(self) -> bool:
+        return self.mask_keypoints or self.use_icp or self.segmentation == "depth"
+
+
+#: The thesis's configuration (3.7, 4.2): ORB with 10,000 features and FAST's threshold at 0 on the
+#: whole image, brute force with cross-check, GMS with rotation, the outlier filter (0.05, 30 %),
+#: Algorithm 1 on every lifted match; no RANSAC, no depth mask, no ICP.
+THESIS = EstimateConfig(features=dict(THESIS_ORB), mask_keypoints=False, use_outlier_filter=True,
+                        segmentation="none", ransac=False, use_icp=False, min_inliers=3,
+                        min_inlier_share=0.0)
+
+
+@dataclass(frozen=True)
+class ObjectCloud:
+    """Foreground pixels of one capture lifted to the world, with their cluster labels.
+
+    Attributes
+    ----------
+    p_W : ndarray of shape (N, 3)
+        Points of the foreground on a grid of ``point_stride`` pixels, world frame, metres.
+    uv : ndarray of shape (N, 2)
+        Their pixels (continuous coordinates).
+    label : ndarray of shape (N,), int
+        Proximity cluster of each point (1..n).
+    labels : ndarray of shape (H, W), int32
+        The cluster label map (0 off the foreground).
+    """
+
+    p_W: np.ndarray
+    uv: np.ndarray
+    label: np.ndarray
+    labels: np.ndarray
+
+
+@dataclass(frozen=True)
+class DemoFeatures:
+    """The demonstration's side of :func:`estimate_motion`, computed once per demonstration.
+
+    Attributes
+    ----------
+    foreground : Foreground or None
+        Depth foreground of the demonstration capture (None when the config needs none).
+    features : Features
+        Its keypoints.
+    cloud : ObjectCloud or None
+        Its foreground points.
+    seconds : dict of str -> float
+        Wall time of each step.
+    message : str
+        Why the demonstration cannot be used, when it cannot. Falsy then.
+    """
+
+    foreground: Foreground | None
+    features: Features
+    cloud: ObjectCloud | None
+    seconds: dict
+    message: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.message
+
+
+@dataclass(frozen=True)
+class MotionEstimate:
+    """Outcome of :func:`estimate_motion`.
+
+    Attributes
+    ----------
+    X_motion : ndarray of shape (4, 4)
+        Maps demonstration-scene world points onto live-scene ones: the object's motion
+        ``X_WO_live X_WO_demo^-1``. Identity on failure.
+    R : ndarray of shape (3, 3)
+        Its rotation.
+    t : ndarray of shape (3,)
+        Its translation column, metres (the motion about the world origin).
+    decided : str
+        ``"keypoints"`` (the yaw came from the keypoint solve, perhaps refined by ICP), ``"icp"``
+        (from the ICP yaw fan) or ``""`` on failure.
+    counts : OrderedDict of str -> int
+        Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
+    seconds : OrderedDict of str -> float
+        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``).
+    n_inliers : int
+        Keypoint inliers of the solve.
+    inlier_share : float
+        Their share of the lifted matches.
+    rms_keypoints : float
+        RMS of the solve on its inliers, metres (``inf`` without one).
+    rms_icp : float
+        Trimmed RMS of the chosen ICP fit, metres (``inf`` without ICP).
+    residuals : dict of str -> float
+        Residual of each ICP candidate (``"keypoints"``, ``"fan"``), metres.
+    alignment : Alignment or None
+    icp : ICPResult or None
+        The chosen ICP fit.
+    matches : Matches or None
+    message : str
+        Why nothing could be estimated, when nothing could. Falsy then.
+    """
+
+    X_motion: np.ndarray
+    decided: str
+    counts: OrderedDict
+    seconds: OrderedDict
+    n_inliers: int = 0
+    inlier_share: float = 0.0
+    rms_keypoints: float = float("inf")
+    rms_icp: float = float("inf")
+    residuals: dict = field(default_factory=dict)
+    alignment: Alignment | None = None
+    icp: ICPResult | None = None
+    matches: Matches | None = None
+    message: str = ""
+
+    @property
+    def R(self) -> np.ndarray:
+        return self.X_motion[:3, :3]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.X_motion[:3, 3]
+
+    def __bool__(self) -> bool:
+        return not self.message
+
+
+# -- the per-capture steps ---------------------------------------------------------------------
+
+def _foreground(obs, config: EstimateConfig) -> Foreground:
+    return foreground_from_depth(obs.depth, obs.K, far=obs.far,
+                                 **{"rng": config.seed, **config.foreground})
+
+
+def _detection_mask(fg: Foreground | None, config: EstimateConfig):
+    if fg is None or not config.mask_keypoints:
+        return None
+    mask = fg.mask.astype(np.uint8)
+    if config.mask_dilate_px > 0:
+        k = 2 * config.mask_dilate_px + 1
+        mask = cv2.dilate(mask, np.ones((k, k), np.uint8))
+    return mask
+
+
+def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
+    """Lift the foreground on a pixel grid and label its proximity clusters."""
+    mask = fg.mask
+    s = max(1, int(config.point_stride))
+    sub = np.zeros_like(mask)
+    sub[::s, ::s] = mask[::s, ::s]
+    rows, cols = np.nonzero(sub)
+    z = obs.depth[rows, cols].astype(float)
+    K = obs.K
+    uv = np.stack([cols + 0.5, rows + 0.5], axis=1)
+    p_C = np.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z], 1)
+    p_W = p_C @ obs.X_WC[:3, :3].T + obs.X_WC[:3, 3]
+    # Cluster by proximity: dilating by half the cluster distance (at the foreground's median
+    # depth) joins pixels closer than it, e.g. the ten separate bodies of a domino line.
+    depth = float(np.median(z)) if len(z) else 1.0
+    r = max(1, int(round(0.5 * config.cluster_m * K[0, 0] / depth)))
+    joined = cv2.dilate(mask.astype(np.uint8), cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    _, labels = cv2.connectedComponents(joined, connectivity=8)
+    labels = np.where(mask, labels, 0).astype(np.int32)
+    return ObjectCloud(p_W, uv, labels[rows, cols], labels)
+
+
+def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np.ndarray:
+    """Points of the object of interest: the cluster holding most keypoint inliers, else the
+    largest cluster, discounted by its distance from the image centre."""
+    if len(cloud.label) == 0:
+        return np.zeros(0, bool)
+    if uv_inliers is not None and len(uv_inliers) >= 3:
+        h, w = cloud.labels.shape
+        c = np.clip(np.floor(uv_inliers[:, 0]).astype(int), 0, w - 1)
+        r = np.clip(np.floor(uv_inliers[:, 1]).astype(int), 0, h - 1)
+        hits = cloud.labels[r, c]
+        hits = hits[hits > 0]
+        if len(hits):
+            return cloud.label == np.bincount(hits).argmax()
+    ids, counts = np.unique(cloud.label, return_counts=True)
+    centre = np.array([shape[1], shape[0]]) / 2.0
+    score = []
+    for i, n in zip(ids, counts):
+        d = np.linalg.norm(cloud.uv[cloud.label == i].mean(axis=0) - centre) / np.linalg.norm(centre)
+        score.append(n / (1.0 + 4.0 * d * d))
+    return cloud.label == ids[int(np.argmax(score))]
+
+
+def _visible(p_W: np.ndarray, obs, border: int) -> np.ndarray:
+    uv, z = project_points(p_W, obs.K, obs.X_WC)
+    h, w = obs.depth.shape
+    return ((z > 0) & (uv[:, 0] >= border) & (uv[:, 0] < w - border)
+            & (uv[:, 1] >= border) & (uv[:, 1] < h - border))
+
+
+def _transform(X: np.ndarray, p: np.ndarray) -> np.ndarray:
+    return p @ X[:3, :3].T + X[:3, 3]
+
+
+def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFeatures:
+    """The demonstration's foreground, keypoints and foreground points, once per demonstration.
+
+    Parameters
+    ----------
+    obs_demo : Observation
+        The demonstration's capture (rgb, metric depth, K, X_WC, far).
+    config : EstimateConfig
+        Must be the one later given to :func:`estimate_motion`.
+
+    Returns
+    -------
+    DemoFeatures
+        Falsy, with a message, when the capture has no foreground (and the config needs one) or
+        no keypoints.
+    """
+    seconds = OrderedDict()
+    fg = cloud = None
+    if config.needs_foreground:
+        t0 = time.perf_counter()
+        fg = _foreground(obs_demo, config)
+        seconds["foreground"] = time.perf_counter() - t0
+        if not fg or not fg.mask.any():
+            msg = fg.message or "nothing stands above the table"
+            return DemoFeatures(fg, _no_features(obs_demo, config), None, seconds,
+                                f"demonstration: no foreground ({msg})")
+    t0 = time.perf_counter()
+    feats = detect(obs_demo.rgb, config.method, _detection_mask(fg, config), **config.features)
+    seconds["orb"] = time.perf_counter() - t0
+    if config.use_icp:
+        t0 = time.perf_counter()
+        cloud = _cloud(obs_demo, fg, config)
+        seconds["cloud"] = time.perf_counter() - t0
+    msg = "" if feats or config.use_icp else f"demonstration: no keypoints ({feats.message})"
+    return DemoFeatures(fg, feats, cloud, seconds, msg)
+
+
+def _no_features(obs, config) -> Features:
+    return detect(np.zeros(obs.rgb.shape[:2], np.uint8), config.method, **config.features)
+
+
+# -- the estimate ------------------------------------------------------------------------------
+
+def _fail(counts, seconds, message, **kw) -> MotionEstimate:
+    seconds["total"] = sum(v for k, v in seconds.items() if k != "total")
+    return MotionEstimate(np.eye(4), "", counts, seconds, message=message, **kw)
+
+
+def _match(f_live, f_demo, obs_live, obs_demo, fg_live, fg_demo, config, seconds) -> Matches:
+    t0 = time.perf_counter()
+    m = brute_force(f_live, f_demo, cross_check=config.cross_check, ratio=config.ratio)
+    seconds["matching"] = time.perf_counter() - t0
+    if len(m.query) == 0:
+        return m
+    if config.use_gms:
+        t0 = time.perf_counter()
+        m = m.with_stage("gms", gms(m, **config.gms), time.perf_counter() - t0)
+        seconds["gms"] = time.perf_counter() - t0
+    if config.segmentation != "none":
+        t0 = time.perf_counter()
+        if config.segmentation == "sim":
+            if obs_live.segmentation is None or obs_demo.segmentation is None:
+                raise ValueError("segmentation='sim' needs the simulator's label maps; "
+                                 "use 'depth' with a real camera")
+            seg_l, seg_d, bg = obs_live.segmentation, obs_demo.segmentation, -1
+        else:
+            seg_l, seg_d, bg = fg_live.mask, fg_demo.mask, False
+        mask = segmentation_filter(m.uv_live, m.uv_demo, seg_l, seg_d, bg)
+        m = m.with_stage("segmentation", mask, time.perf_counter() - t0)
+        seconds["segmentation"] = time.perf_counter() - t0
+    if config.use_outlier_filter:
+        t0 = time.perf_counter()
+        keep = m.final
+        res = outlier_filter(m.uv_live[keep], m.uv_demo[keep], **config.outlier)
+        m = m.with_stage("outlier", res.mask, time.perf_counter() - t0, detail=res)
+        seconds["outlier"] = time.perf_counter() - t0
+    return m
+
+
+def _solve(lifted, config) -> Alignment:
+    if config.ransac:
+        return ransac_kabsch(lifted.p_live_W, lifted.p_demo_W, config.inlier_distance_m,
+                             iterations=config.ransac_iterations, rng=config.seed)
+    return modified_kabsch_umeyama(lifted.p_live_W, lifted.p_demo_W)
+
+
+def _icp(src, dst, X_init, n_yaw, config) -> ICPResult:
+    return icp(src, dst, X_init, n_yaw=n_yaw, trim=config.icp_trim,
+               coarse_points=config.icp_coarse_points,
+               coarse_iterations=config.icp_coarse_iterations, max_points=config.icp_points,
+               max_iterations=config.icp_iterations, rng=config.seed)
+
+
+def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
+    """Clip both clouds to what the other camera could see under ``res`` and refine once."""
+    if not (res and config.covisible):
+        return res
+    keep_s = _visible(_transform(res.X, src), obs_live, config.border_px)
+    keep_d = _visible(_transform(np.linalg.inv(res.X), dst), obs_demo, config.border_px)
+    if keep_s.all() and keep_d.all():
+        return res
+    if keep_s.sum() < 10 or keep_d.sum() < 10:
+        return res
+    again = _icp(src[keep_s], dst[keep_d], res.X, 1, config)
+    return again if again else res
+
+
+def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
+                    demo_features: DemoFeatures | None = None) -> MotionEstimate:
+    """Estimate the object's motion from the demonstration scene to the live one.
+
+    Parameters
+    ----------
+    obs_demo, obs_live : Observation
+        The demonstration's and the live capture (rgb, metric depth, K, X_WC, far; the
+        segmentation only for ``config.segmentation == "sim"``). Their camera poses may differ.
+    config : EstimateConfig
+        Thresholds; :data:`THESIS` runs the thesis's own pipeline.
+    demo_features : DemoFeatures, optional
+        :func:`prepare_demo` of ``obs_demo`` with the same config, computed once per
+        demonstration; computed here when not given (its time is not in ``seconds``).
+
+    Returns
+    -------
+    MotionEstimate
+        ``X_motion`` maps demo-scene world points onto live ones. Falsy with a message when there
+        is no foreground, no keypoints and no ICP, or fewer than three lifted matches without ICP.
+    """
+    demo = demo_features if demo_features is not None else prepare_demo(obs_demo, config)
+    counts, seconds = OrderedDict(), OrderedDict()
+    if not demo:
+        return _fail(counts, seconds, demo.message)
+    fg_live = cloud_live = None
+    if config.needs_foreground:
+        t0 = time.perf_counter()
+        fg_live = _foreground(obs_live, config)
+        seconds["foreground"] = time.perf_counter() - t0
+        if not fg_live or not fg_live.mask.any():
+            return _fail(counts, seconds, "live capture: no foreground ("
+                         + (fg_live.message or "nothing stands above the table") + ")")
+        counts["foreground_px"] = int(fg_live.mask.sum())
+
+    t0 = time.perf_counter()
+    f_live = detect(obs_live.rgb, config.method, _detection_mask(fg_live, config), **config.features)
+    seconds["orb"] = time.perf_counter() - t0
+    counts["keypoints_live"], counts["keypoints_demo"] = len(f_live), len(demo.features)
+
+    matches = alignment = lifted = None
+    uv_in_live = uv_in_demo = None
+    n_in, share, rms_kp = 0, 0.0, float("inf")
+    if f_live and demo.features:
+        matches = _match(f_live, demo.features, obs_live, obs_demo, fg_live, demo.foreground,
+                         config, seconds)
+        counts.update(matches.counts)
+        if matches:
+            t0 = time.perf_counter()
+            uv_l, uv_d = matches.kept()
+            lifted = lift_matches(uv_l, uv_d, obs_live.depth, obs_demo.depth, obs_live.K,
+                                  obs_demo.K, obs_live.X_WC, obs_demo.X_WC, far=obs_live.far)
+            seconds["lifting"] = time.perf_counter() - t0
+            counts["lifted"] = len(lifted)
+            if len(lifted) >= 3:
+                t0 = time.perf_counter()
+                alignment = _solve(lifted, config)
+                seconds["solve"] = time.perf_counter() - t0
+                if alignment:
+                    n_in = int(alignment.inliers.sum())
+                    share = n_in / len(lifted)
+                    rms_kp = alignment.rms
+                    uv_in_live = lifted.uv_live[alignment.inliers]
+                    uv_in_demo = lifted.uv_demo[alignment.inliers]
+    counts["inliers"] = n_in
+    reliable = bool(alignment) and n_in >= config.min_inliers and share >= config.min_inlier_share
+    kw = dict(n_inliers=n_in, inlier_share=share, rms_keypoints=rms_kp, alignment=alignment,
+              matches=matches)
+
+    if not config.use_icp:
+        if not alignment:
+            why = (alignment.message if alignment is not None else
+                   f"{counts.get('lifted', 0)} lifted matches (need 3)" if matches else
+                   "no keypoint matches" if f_live else f"no live keypoints ({f_live.message})")
+            return _fail(counts, seconds, f"no keypoint estimate: {why}", **kw)
+        seconds["total"] = sum(seconds.values())
+        return MotionEstimate(alignment.as_matrix(), "keypoints", counts, seconds, **kw)
+
+    # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
+    t0 = time.perf_counter()
+    cloud_live = _cloud(obs_live, fg_live, config)
+    src = demo.cloud.p_W[_pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)]
+    dst = cloud_live.p_W[_pick_object(cloud_live, uv_in_live, obs_live.depth.shape)]
+    seconds["cloud"] = time.perf_counter() - t0
+    counts["points_demo"], counts["points_live"] = len(src), len(dst)
+    t0 = time.perf_counter()
+    fan = _refine_covisible(_icp(src, dst, None, config.n_yaw, config), src, dst, obs_live,
+                            obs_demo, config)
+    residuals = {"fan": fan.rms}
+    chosen, decided = fan, "icp"
+    if reliable:
+        from_kp = _refine_covisible(_icp(src, dst, alignment.as_matrix(), 1, config), src, dst,
+                                    obs_live, obs_demo, config)
+        residuals["keypoints"] = from_kp.rms
+        if from_kp and from_kp.rms <= fan.rms + config.keypoint_tolerance_m:
+            chosen, decided = from_kp, "keypoints"
+    seconds["icp"] = time.perf_counter() - t0
+    if not chosen:
+        if reliable:
+            seconds["total"] = sum(seconds.values())
+            return MotionEstimate(alignment.as_matrix(), "keypoints", counts, seconds,
+                                  residuals=residuals, **kw)
+        return _fail(counts, seconds, f"no estimate: keypoints unreliable ({n_in} inliers) and "
+                     f"ICP failed: {chosen.message}", residuals=residuals, **kw)
+    seconds["total"] = sum(seconds.values())
+    return MotionEstimate(chosen.X, decided, counts, seconds, rms_icp=chosen.rms,
+                          residuals=residuals, icp=chosen, **kw)
