@@ -61,11 +61,14 @@ class EstimateConfig:
         Keypoint detector (3.7.1).
     features : dict
         Detector parameters (see :func:`litebot.keypoints.detect`). Inside the foreground mask a
-        thousand ORB features cover a tabletop object; the thesis used 10,000 on the whole image.
+        few hundred ORB features cover a tabletop object; the thesis used 10,000 on the whole image.
     mask_keypoints : bool
         Detect only on the (dilated) depth foreground.
     mask_dilate_px : int
         Dilation of the detection mask, pixels: keeps corners on the object's outline.
+    crop_margin_px : int
+        Detection runs on the mask's bounding box grown by this margin (ORB's patches and
+        pyramid borders need it), pixels.
     cross_check : bool
         Mutual nearest neighbours only (brute force, 3.7.2).
     ratio : float or None
@@ -101,9 +104,16 @@ class EstimateConfig:
     icp_iterations, icp_coarse_iterations : int
         Their iteration caps.
     icp_trim : float
-        Share of closest pairs ICP fits (trimmed ICP).
+        Share of closest pairs the final ICP fits (trimmed ICP: partial views, perspective).
+    icp_fan_trim : float
+        The same for ranking the yaw fan. Untrimmed: the mug's handle is under a tenth of its
+        points, and a 0.9 trim drops exactly the pairs that tell the yaw (measured: 125 degrees
+        off with 0.9, within 1 with 1.0, ICP alone on the red mug).
+    icp_fan_iterations : int
+        Refinement iterations of the fan's winner before the final trimmed refinement.
     point_stride : int
-        Foreground pixels are lifted on a grid of this stride (subsampling the clouds).
+        Smallest stride of the pixel grid the foreground is lifted on; a larger object gets a
+        larger stride, so that about ``4 * icp_points`` points are lifted.
     cluster_m : float
         Foreground pixels closer than about this in the image (at the object's depth) belong to
         one object: a domino line (4 cm spacing) is one cluster.
@@ -118,9 +128,10 @@ class EstimateConfig:
     """
 
     method: str = "orb"
-    features: dict = field(default_factory=lambda: dict(nfeatures=1000))
+    features: dict = field(default_factory=lambda: dict(nfeatures=500))
     mask_keypoints: bool = True
     mask_dilate_px: int = 3
+    crop_margin_px: int = 40
     cross_check: bool = True
     ratio: float | None = None
     use_gms: bool = True
@@ -136,11 +147,13 @@ class EstimateConfig:
     min_inlier_share: float = 0.3
     use_icp: bool = True
     n_yaw: int = 12
-    icp_points: int = 500
-    icp_coarse_points: int = 150
-    icp_iterations: int = 20
+    icp_points: int = 300
+    icp_coarse_points: int = 100
+    icp_iterations: int = 15
     icp_coarse_iterations: int = 8
     icp_trim: float = 0.9
+    icp_fan_trim: float = 1.0
+    icp_fan_iterations: int = 3
     point_stride: int = 2
     cluster_m: float = 0.05
     covisible: bool = True
@@ -245,7 +258,8 @@ class MotionEstimate:
     rms_icp : float
         Trimmed RMS of the chosen ICP fit, metres (``inf`` without ICP).
     residuals : dict of str -> float
-        Residual of each ICP candidate (``"keypoints"``, ``"fan"``), metres.
+        Coarse ICP residual of the fan's best start (``"fan"``) and of the keypoint start
+        (``"keypoints"``, when the keypoints were reliable), metres.
     alignment : Alignment or None
     icp : ICPResult or None
         The chosen ICP fit.
@@ -287,6 +301,22 @@ def _foreground(obs, config: EstimateConfig) -> Foreground:
                                  **{"rng": config.seed, **config.foreground})
 
 
+def _detect(rgb, mask, config: EstimateConfig) -> Features:
+    """Keypoints inside ``mask``, detected on the crop of its bounding box (plus a margin for
+    the descriptor patches) and reported in full-image pixels: ORB's pyramid then costs the
+    object's area, not the image's."""
+    if mask is None or not mask.any():
+        return detect(rgb, config.method, mask, **config.features)
+    h, w = mask.shape
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    m = config.crop_margin_px
+    r0, r1 = max(0, rows[0] - m), min(h, rows[-1] + 1 + m)
+    c0, c1 = max(0, cols[0] - m), min(w, cols[-1] + 1 + m)
+    f = detect(np.ascontiguousarray(rgb[r0:r1, c0:c1]), config.method, mask[r0:r1, c0:c1],
+               **config.features)
+    return replace(f, uv=f.uv + np.array([c0, r0], float), image_shape=(h, w))
+
+
 def _detection_mask(fg: Foreground | None, config: EstimateConfig):
     if fg is None or not config.mask_keypoints:
         return None
@@ -300,7 +330,10 @@ def _detection_mask(fg: Foreground | None, config: EstimateConfig):
 def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     """Lift the foreground on a pixel grid and label its proximity clusters."""
     mask = fg.mask
-    s = max(1, int(config.point_stride))
+    h, w = mask.shape
+    # A grid stride that leaves about 4 x icp_points points: ICP subsamples anyway.
+    s = max(int(config.point_stride),
+            int(np.sqrt(mask.sum() / max(1, 4 * config.icp_points))))
     sub = np.zeros_like(mask)
     sub[::s, ::s] = mask[::s, ::s]
     rows, cols = np.nonzero(sub)
@@ -309,14 +342,21 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     uv = np.stack([cols + 0.5, rows + 0.5], axis=1)
     p_C = np.stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z], 1)
     p_W = p_C @ obs.X_WC[:3, :3].T + obs.X_WC[:3, 3]
-    # Cluster by proximity: dilating by half the cluster distance (at the foreground's median
-    # depth) joins pixels closer than it, e.g. the ten separate bodies of a domino line.
+    # Cluster by proximity on a coarse grid: dilating by half the cluster distance (at the
+    # foreground's median depth) joins pixels closer than it, e.g. the ten separate bodies of a
+    # domino line. Cells of g pixels keep the dilation kernel small.
     depth = float(np.median(z)) if len(z) else 1.0
-    r = max(1, int(round(0.5 * config.cluster_m * K[0, 0] / depth)))
-    joined = cv2.dilate(mask.astype(np.uint8), cv2.getStructuringElement(
-        cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    r_px = 0.5 * config.cluster_m * K[0, 0] / depth
+    g = max(1, int(r_px // 4))
+    hc, wc = -(-h // g), -(-w // g)
+    coarse = np.zeros((hc * g, wc * g), np.uint8)
+    coarse[:h, :w] = mask
+    coarse = coarse.reshape(hc, g, wc, g).max(axis=(1, 3))
+    r = max(1, int(round(r_px / g)))
+    joined = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
     _, labels = cv2.connectedComponents(joined, connectivity=8)
-    labels = np.where(mask, labels, 0).astype(np.int32)
+    labels = labels.astype(np.int32)[np.arange(h)[:, None] // g, np.arange(w)[None, :] // g]
+    labels[~mask] = 0
     return ObjectCloud(p_W, uv, labels[rows, cols], labels)
 
 
@@ -380,7 +420,7 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
             return DemoFeatures(fg, _no_features(obs_demo, config), None, seconds,
                                 f"demonstration: no foreground ({msg})")
     t0 = time.perf_counter()
-    feats = detect(obs_demo.rgb, config.method, _detection_mask(fg, config), **config.features)
+    feats = _detect(obs_demo.rgb, _detection_mask(fg, config), config)
     seconds["orb"] = time.perf_counter() - t0
     if config.use_icp:
         t0 = time.perf_counter()
@@ -440,10 +480,13 @@ def _solve(lifted, config) -> Alignment:
 
 
 def _icp(src, dst, X_init, n_yaw, config) -> ICPResult:
-    return icp(src, dst, X_init, n_yaw=n_yaw, trim=config.icp_trim,
+    """The yaw fan (``n_yaw > 1``, untrimmed, short refinement) or the final trimmed refinement."""
+    fan = n_yaw > 1
+    return icp(src, dst, X_init, n_yaw=n_yaw, trim=config.icp_fan_trim if fan else config.icp_trim,
                coarse_points=config.icp_coarse_points,
                coarse_iterations=config.icp_coarse_iterations, max_points=config.icp_points,
-               max_iterations=config.icp_iterations, rng=config.seed)
+               max_iterations=config.icp_fan_iterations if fan else config.icp_iterations,
+               rng=config.seed)
 
 
 def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
@@ -452,7 +495,7 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
         return res
     keep_s = _visible(_transform(res.X, src), obs_live, config.border_px)
     keep_d = _visible(_transform(np.linalg.inv(res.X), dst), obs_demo, config.border_px)
-    if keep_s.all() and keep_d.all():
+    if keep_s.mean() > 0.98 and keep_d.mean() > 0.98:
         return res
     if keep_s.sum() < 10 or keep_d.sum() < 10:
         return res
@@ -496,7 +539,7 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
         counts["foreground_px"] = int(fg_live.mask.sum())
 
     t0 = time.perf_counter()
-    f_live = detect(obs_live.rgb, config.method, _detection_mask(fg_live, config), **config.features)
+    f_live = _detect(obs_live.rgb, _detection_mask(fg_live, config), config)
     seconds["orb"] = time.perf_counter() - t0
     counts["keypoints_live"], counts["keypoints_demo"] = len(f_live), len(demo.features)
 
@@ -546,16 +589,23 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     seconds["cloud"] = time.perf_counter() - t0
     counts["points_demo"], counts["points_live"] = len(src), len(dst)
     t0 = time.perf_counter()
-    fan = _refine_covisible(_icp(src, dst, None, config.n_yaw, config), src, dst, obs_live,
-                            obs_demo, config)
-    residuals = {"fan": fan.rms}
+    # One fan for both starts: with reliable keypoints its hypothesis 0 is the keypoint estimate.
+    X_kp = alignment.as_matrix() if reliable else None
+    fan = _icp(src, dst, X_kp, config.n_yaw, config)
     chosen, decided = fan, "icp"
-    if reliable:
-        from_kp = _refine_covisible(_icp(src, dst, alignment.as_matrix(), 1, config), src, dst,
-                                    obs_live, obs_demo, config)
-        residuals["keypoints"] = from_kp.rms
-        if from_kp and from_kp.rms <= fan.rms + config.keypoint_tolerance_m:
-            chosen, decided = from_kp, "keypoints"
+    residuals = {"fan": float(fan.residuals.min()) if fan else float("inf")}
+    if reliable and fan:
+        residuals["keypoints"] = float(fan.residuals[0])
+        if fan.hypothesis == 0:
+            decided = "keypoints"
+        elif fan.residuals[0] <= fan.residuals[fan.hypothesis] + config.keypoint_tolerance_m:
+            # A shape symmetric in depth (the jenga block turned by 180 degrees) fits as well
+            # either way; only the keypoints (its texture) tell which, so keep their yaw.
+            decided = "keypoints"
+    start = X_kp if decided == "keypoints" else fan.X
+    if fan:
+        chosen = _icp(src, dst, start, 1, config)
+    chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     seconds["icp"] = time.perf_counter() - t0
     if not chosen:
         if reliable:

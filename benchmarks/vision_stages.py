@@ -1,0 +1,73 @@
+"""Time each stage of litebot.estimate.estimate_motion on the thesis's five objects.
+
+For each image size, each object's demo/live pair (tests/test_estimate.py's scenes: Table 4.1's
+motions, one wrist pose 0.7 m above the midpoint) is rendered, the demonstration is prepared once
+(prepare_demo, not timed: it is done once per demonstration) and the live side is estimated
+``--repeats`` times. Prints the median seconds of each stage as a markdown table, with the total
+of every stage after the render, then per object the matches after each stage and the errors
+of the estimated motion (translation of the object's origin; rotation raw and symmetry-aware).
+
+    .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
+from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
+
+STAGES = ("foreground", "orb", "matching", "gms", "segmentation", "outlier", "lifting", "solve",
+          "cloud", "icp")
+
+
+def run(size: int, repeats: int, config: EstimateConfig):
+    rows = {}
+    for name in CASES:
+        t0 = time.perf_counter()
+        (obs_demo, obs_live), (X_demo, X_live) = scene_pair(name, image_size=size)
+        render = obs_live.meta.get("render_seconds", (time.perf_counter() - t0) / 2)
+        demo = prepare_demo(obs_demo, config)
+        runs = [estimate_motion(obs_demo, obs_live, config, demo) for _ in range(repeats)]
+        est = runs[-1]
+        med = {k: float(np.median([r.seconds.get(k, 0.0) for r in runs])) for k in STAGES}
+        med["total"] = float(np.median([r.seconds["total"] for r in runs]))
+        rows[name] = (render, med, est, motion_errors(name, est.X_motion, X_demo, X_live))
+    return rows
+
+
+def print_tables(size: int, rows) -> None:
+    ms = lambda s: f"{1000 * s:.1f}"  # noqa: E731
+    print(f"\n### {size} x {size}: median ms per stage\n")
+    print("| object | render | " + " | ".join(STAGES) + " | total after render |")
+    print("|---" * (len(STAGES) + 3) + "|")
+    for name, (render, med, _, _) in rows.items():
+        print(f"| {name} | {ms(render)} | " + " | ".join(ms(med[k]) for k in STAGES)
+              + f" | **{ms(med['total'])}** |")
+    print(f"\n### {size} x {size}: counts per stage and errors\n")
+    print("| object | counts | inliers | decided | t err mm | rot deg | sym rot deg |")
+    print("|---|---|---|---|---|---|---|")
+    for name, (_, _, est, (t, rot, sym)) in rows.items():
+        counts = ", ".join(f"{k} {v}" for k, v in est.counts.items() if k != "inliers")
+        print(f"| {name} | {counts} | {est.n_inliers} | {est.decided} | {1000 * t:.1f} | "
+              f"{rot:.1f} | {sym:.1f} |")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args(argv)
+    for size in args.sizes:
+        print_tables(size, run(size, args.repeats, EstimateConfig()))
+
+
+if __name__ == "__main__":
+    main()

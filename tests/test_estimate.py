@@ -1,0 +1,141 @@
+"""Accuracy of :func:`litebot.estimate.estimate_motion` on the thesis's test suite (Table 4.1).
+
+Each of the five objects is captured in its demonstration pose and in its live pose, from one
+wrist pose for both (looking straight down from 0.7 m, the camera's axis through the midpoint of
+the demo and live positions, so that both stand in view). The true motion is
+``X_WO_live X_WO_demo^-1`` from the simulator (the first domino for the line).
+
+The translation error is measured where it matters for transfer: how far the estimated motion
+takes the demonstration object's origin from the live object's origin. (The translation column
+of a motion is about the world origin, 0.5 m away, where a rotation error of a fraction of a
+degree already moves it by millimetres, and a 90 degree lego ambiguity by half a metre.)
+"""
+
+import numpy as np
+import pytest
+
+from litebot.estimate import THESIS, EstimateConfig, estimate_motion, prepare_demo
+from litebot.metrics import pose_error
+from litebot.robot import Observation
+from litebot.scenes import parse_trial
+
+pi = np.pi
+
+#: name: (demo xy, demo yaw, live xy, live yaw); Table 4.1's motions.
+CASES = {
+    "lego": ([0.6, 0.0], 0.0, [0.5, 0.05], pi / 3),
+    "mug": ([0.5, -0.05], 0.0, [0.5, 0.0], -pi / 6),
+    "ball": ([0.6, 0.0], pi / 3, [0.5, 0.07], pi / 3),
+    "jenga": ([0.41, -0.1], pi / 2, [0.5, 0.0], pi / 3),
+    "domino": ([0.5, 0.0], 0.0, [0.55, 0.07], -pi / 4),
+}
+SYMMETRY = {"lego": "z4", "ball": "sphere"}
+MAX_ROTATION_DEG = {"mug": 5.0}
+CAMERA_HEIGHT = 0.7
+
+
+def scene_pair(name, image_size=512, renderer="auto"):
+    """Demo and live captures of one object from one wrist pose, and the true poses X_WO."""
+    from litebot.sim.world import World, start_pose
+
+    demo_xy, demo_yaw, live_xy, live_yaw = CASES[name]
+    z = 0.455 if name == "domino" else 0.45
+    X_WE = start_pose(np.add(demo_xy, live_xy) / 2, height=CAMERA_HEIGHT)
+    captures, poses = [], []
+    for xy, yaw in ((demo_xy, demo_yaw), (live_xy, live_yaw)):
+        trial = parse_trial({"id": f"{name}-estimate", "task": name, "objects": [
+            {"name": name, "position": [xy[0], xy[1], z], "euler": [0.0, 0.0, yaw]}]})
+        with World.from_trial(trial, image_size=image_size, renderer=renderer) as world:
+            world.move_to(X_WE, teleport=True)
+            captures.append(world.capture())
+            poses.append(world.object_pose(name))
+    return captures, poses
+
+
+def motion_errors(name, X_est, X_demo, X_live):
+    """(translation of the object's origin in m, raw rotation deg, symmetric rotation deg)."""
+    err = pose_error(X_est, X_live @ np.linalg.inv(X_demo), SYMMETRY.get(name, "none"))
+    moved = X_est[:3, :3] @ X_demo[:3, 3] + X_est[:3, 3]
+    return float(np.linalg.norm(moved - X_live[:3, 3])), err.rotation_deg, err.symmetric_rotation_deg
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return {name: scene_pair(name) for name in CASES}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_motion_within_5mm_and_3deg(scenes, name):
+    (obs_demo, obs_live), (X_demo, X_live) = scenes[name]
+    config = EstimateConfig()
+    est = estimate_motion(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
+    assert est, est.message
+    t_err, rot, sym = motion_errors(name, est.X_motion, X_demo, X_live)
+    assert t_err < 0.005, f"{name}: {t_err * 1000:.1f} mm ({est.decided})"
+    if name != "ball":
+        assert sym < MAX_ROTATION_DEG.get(name, 3.0), f"{name}: {sym:.1f} deg ({est.decided})"
+    assert est.decided in ("keypoints", "icp")
+    assert set(est.seconds) >= {"foreground", "orb", "matching", "icp", "total"}
+
+
+def test_precomputed_demo_features_give_the_same_estimate(scenes):
+    (obs_demo, obs_live), _ = scenes["jenga"]
+    a = estimate_motion(obs_demo, obs_live)
+    b = estimate_motion(obs_demo, obs_live, demo_features=prepare_demo(obs_demo))
+    np.testing.assert_allclose(a.X_motion, b.X_motion, atol=1e-9)
+
+
+def test_thesis_preset_runs_the_keypoint_pipeline(scenes):
+    (obs_demo, obs_live), (X_demo, X_live) = scenes["jenga"]
+    est = estimate_motion(obs_demo, obs_live, THESIS)
+    assert est and est.decided == "keypoints" and est.icp is None
+    assert list(est.matches.masks) == ["cross_check", "gms", "outlier"]
+    assert est.counts["keypoints_live"] > 1000 and est.n_inliers == est.counts["lifted"]
+
+
+def _observation(rgb, depth, like: Observation) -> Observation:
+    return Observation(rgb=rgb, depth=depth, segmentation=None, view=like.view,
+                       projection=like.projection, K=like.K, X_WC=like.X_WC, X_WE=like.X_WE,
+                       renderer="test", near=like.near, far=like.far)
+
+
+def test_blank_images_and_background_depth_are_falsy(scenes):
+    (obs_demo, obs_live), _ = scenes["mug"]
+    blank = _observation(np.zeros_like(obs_live.rgb), np.full_like(obs_live.depth, obs_live.far),
+                         obs_live)
+    est = estimate_motion(obs_demo, blank)
+    assert not est and "no foreground" in est.message and "background" in est.message
+    np.testing.assert_array_equal(est.X_motion, np.eye(4))
+    demo = prepare_demo(blank)
+    assert not demo and "demonstration" in demo.message
+    assert not estimate_motion(blank, obs_live) and "demonstration" in estimate_motion(blank, obs_live).message
+
+
+def test_empty_table_has_no_foreground(scenes):
+    (obs_demo, obs_live), _ = scenes["mug"]
+    # a flat table 0.27 m below the camera: depth that is valid but holds no object
+    table = np.full_like(obs_live.depth, 0.27)
+    est = estimate_motion(obs_demo, _observation(np.zeros_like(obs_live.rgb), table, obs_live))
+    assert not est and "no foreground" in est.message
+
+
+def test_blank_rgb_without_icp_reports_no_keypoints(scenes):
+    (obs_demo, obs_live), _ = scenes["mug"]
+    config = EstimateConfig(use_icp=False)
+    live = _observation(np.zeros_like(obs_live.rgb), obs_live.depth, obs_live)
+    est = estimate_motion(obs_demo, live, config)
+    assert not est and "keypoint" in est.message
+
+
+def test_blank_rgb_with_icp_still_estimates_from_depth(scenes):
+    (obs_demo, obs_live), (X_demo, X_live) = scenes["mug"]
+    live = _observation(np.zeros_like(obs_live.rgb), obs_live.depth, obs_live)
+    est = estimate_motion(obs_demo, live)
+    assert est and est.decided == "icp"
+    t_err, _, sym = motion_errors("mug", est.X_motion, X_demo, X_live)
+    assert t_err < 0.005 and sym < 5
+
+
+def test_config_rejects_unknown_segmentation():
+    with pytest.raises(ValueError, match="segmentation"):
+        EstimateConfig(segmentation="sam")
