@@ -452,7 +452,11 @@ def save(demo: Demonstration, folder) -> Path:
         _write_json(tmp / JSON_FILE, data)
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.replaced-", dir=folder.parent))
-            os.rename(folder, old / "demo")
+            try:
+                os.rename(folder, old / "demo")
+            except BaseException:
+                shutil.rmtree(old, ignore_errors=True)
+                raise
             try:
                 os.rename(tmp, folder)
             except BaseException:

@@ -171,8 +171,9 @@ class Recorder:
         """
         dp, rv = [float(v) for v in dp_W], [float(v) for v in rotvec_E]
         self.actions.append({"do": "jog", "dp_W": dp, "rotvec_E": rv})
-        return self._move(jogged_pose(self.target, dp, rv), f"jog by {np.round(dp, 4).tolist()} m, "
-                          f"{np.round(np.degrees(rv), 2).tolist()} deg")
+        what = " and ".join(([f"move {np.round(dp, 4).tolist()} m"] if any(dp) else [])
+                            + ([f"turn {np.round(np.degrees(rv), 2).tolist()} deg"] if any(rv) else []))
+        return self._move(jogged_pose(self.target, dp, rv), what or "stay")
 
     def translate(self, axis: str, sign: int = 1, step: Optional[float] = None) -> JogResult:
         """One press of a translation button: ``sign * step`` metres along world ``axis``."""

@@ -1,0 +1,186 @@
+"""The recorder panel: jog the arm with buttons, save keyframes, save the demonstration (thesis 3.1.2).
+
+Every button calls one :meth:`litebot.record.Recorder.press`, the plain callback, so what the
+panel does can be done, and tested, without a browser; the panel only adds the pictures.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from litebot.record import Recorder
+
+WRIST_PX = 256  # live wrist view size: small enough to refresh at every press
+SHOULDER_SIZE = (360, 270)
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.asarray(rgb, dtype=np.uint8)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def wrist_preview(world, size: int = WRIST_PX) -> np.ndarray:
+    """The wrist camera's view at ``size`` pixels, rgb (size, size, 3) uint8.
+
+    Rendered at the small size when the world can (``litebot.sim.World.render``), otherwise a
+    full capture downsampled.
+    """
+    from litebot.camera import CameraModel
+
+    if hasattr(world, "render") and hasattr(world, "camera_pose"):
+        cam = world.camera
+        small = CameraModel(size, size, fov_deg=cam.fov_deg, near=cam.near, far=cam.far)
+        return world.render(world.camera_pose(), small).rgb
+    rgb = world.capture().rgb
+    step = max(1, rgb.shape[0] // size)
+    return rgb[::step, ::step]
+
+
+def shoulder_preview(world, keyframes=(), size=SHOULDER_SIZE) -> np.ndarray:
+    """An over-the-shoulder picture with the keyframes saved so far drawn in as dots
+    (green: gripper open, red: closed), rgb (H, W, 3) uint8."""
+    from PIL import Image, ImageDraw
+
+    from litebot.camera import project_points
+    from litebot.viz.demo import shoulder_picture
+
+    rgb, K, X_WV = shoulder_picture(world, size)
+    if not len(keyframes):
+        return rgb
+    image = Image.fromarray(rgb)
+    draw = ImageDraw.Draw(image)
+    points = np.array([X[:3, 3] for X, _ in keyframes])
+    uv, _ = project_points(points, K, X_WV)
+    if len(uv) > 1:
+        draw.line([tuple(p) for p in uv], fill=(255, 255, 255), width=2)
+    for (u, v), (_, g) in zip(uv, keyframes):
+        colour = (220, 40, 40) if g else (40, 180, 60)
+        draw.ellipse([u - 4, v - 4, u + 4, v + 4], fill=colour, outline=(0, 0, 0))
+    return np.asarray(image)
+
+
+def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: float = 0.02,
+                   rotate_step_deg: float = 15.0):
+    """Buttons to jog the arm and record a demonstration, with live wrist and shoulder views.
+
+    Press "context" first (the wrist image Sigma, thesis 3.2.4), then jog (+/- x, y, z in world
+    coordinates, +/- yaw about the vertical), toggle the gripper and press "keyframe" at each
+    pose of the task; "undo" takes the arm back to the last keyframe, "drop" forgets it. "save
+    as" writes the demonstration to ``out_dir / <name>``.
+
+    Parameters
+    ----------
+    world : litebot.sim.World
+    task : str, optional
+        The task the demonstration is for; the world's trial's task by default.
+    out_dir : str or Path
+        Where "save as" writes.
+    translate_step : float
+        Initial translation step, metres (the slider is in centimetres).
+    rotate_step_deg : float
+        Initial yaw step, degrees.
+
+    Returns
+    -------
+    ipywidgets.VBox
+        Not displayed. ``panel.recorder`` is the :class:`~litebot.record.Recorder`;
+        ``panel.buttons`` maps each name of ``Recorder.BUTTONS`` and ``"save"`` to its Button;
+        ``panel.sliders`` holds ``"step_cm"`` and ``"turn_deg"``; ``panel.name`` is the text box;
+        ``panel.status`` the message line; ``panel.images`` the ``"wrist"`` and ``"shoulder"``
+        Image widgets; ``panel.saved`` the path of the last save (or None).
+    """
+    import ipywidgets as widgets
+
+    if task is None:
+        trial = getattr(world, "trial", None)
+        task = trial.task if trial is not None else "demo"
+    recorder = Recorder(world, translate_step=translate_step, rotate_step=np.radians(rotate_step_deg))
+    layout = widgets.Layout(width="64px")
+    labels = {"gripper": "gripper", "context": "context", "keyframe": "keyframe", "undo": "undo",
+              "drop": "drop kf"}
+    buttons = {name: widgets.Button(description=labels.get(name, name),
+                                    layout=layout if name not in labels else widgets.Layout(width="90px"))
+               for name in Recorder.BUTTONS}
+    buttons["save"] = widgets.Button(description="save as", button_style="success")
+    buttons["keyframe"].button_style = "primary"
+    sliders = {
+        "step_cm": widgets.FloatSlider(value=100 * translate_step, min=0.5, max=10.0, step=0.5,
+                                       description="step (cm)"),
+        "turn_deg": widgets.FloatSlider(value=rotate_step_deg, min=1.0, max=45.0, step=1.0,
+                                        description="yaw step (deg)"),
+    }
+    for slider in sliders.values():
+        slider.style.description_width = "initial"
+    name = widgets.Text(value=f"my-{task}", description="name", layout=widgets.Layout(width="220px"))
+    status = widgets.HTML()
+    images = {"wrist": widgets.Image(format="png", width=WRIST_PX, height=WRIST_PX),
+              "shoulder": widgets.Image(format="png", width=SHOULDER_SIZE[0], height=SHOULDER_SIZE[1])}
+    panel = None
+
+    def refresh():
+        images["wrist"].value = _png(wrist_preview(world))
+        images["shoulder"].value = _png(shoulder_preview(world, recorder.keyframes))
+        status.value = (f"<b>{len(recorder.keyframes)} keyframe(s)</b>, gripper "
+                        f"{'closed' if recorder.gripper else 'open'}, context "
+                        f"{'captured' if recorder.context is not None else '<i>not captured</i>'}"
+                        f"<br>{recorder.message}")
+
+    def on_press(button_name):
+        def handler(_button):
+            recorder.translate_step = sliders["step_cm"].value / 100.0
+            recorder.rotate_step = float(np.radians(sliders["turn_deg"].value))
+            try:
+                recorder.press(button_name)
+            except Exception as e:  # the panel reports, the user decides
+                recorder.message = f"{button_name}: {e}"
+            refresh()
+        return handler
+
+    def on_save(_button):
+        from litebot.demo import save
+
+        try:
+            demo = recorder.finish(name.value.strip(), task)
+            panel.saved = save(demo, Path(out_dir) / demo.name)
+            recorder.message = f"saved {len(demo)} keyframes to {panel.saved}"
+        except Exception as e:
+            recorder.message = f"not saved: {e}"
+        refresh()
+
+    for button_name in Recorder.BUTTONS:
+        buttons[button_name].on_click(on_press(button_name))
+    buttons["save"].on_click(on_save)
+
+    b = buttons
+    pad = widgets.Label(layout=layout)
+    jog = widgets.VBox([
+        widgets.HBox([pad, b["+x"], pad, b["+z"]]),
+        widgets.HBox([b["+y"], pad, b["-y"], pad]),
+        widgets.HBox([pad, b["-x"], pad, b["-z"]]),
+        widgets.HBox([b["+yaw"], b["-yaw"]]),
+    ])
+    controls = widgets.VBox([
+        widgets.HTML("<b>jog</b> (world axes; +x away from the robot)"), jog,
+        sliders["step_cm"], sliders["turn_deg"],
+        widgets.HBox([b["context"], b["gripper"]]),
+        widgets.HBox([b["keyframe"], b["undo"], b["drop"]]),
+        widgets.HBox([name, b["save"]]),
+    ])
+    views = widgets.VBox([widgets.HBox([images["wrist"], images["shoulder"]]), status])
+    panel = widgets.VBox([widgets.HBox([controls, views])])
+    panel.recorder = recorder
+    panel.buttons = buttons
+    panel.sliders = sliders
+    panel.name = name
+    panel.status = status
+    panel.images = images
+    panel.saved = None
+    panel.task = task
+    refresh()
+    return panel
