@@ -12,7 +12,7 @@ import pytest
 from litebot import demo as dm
 from litebot.camera import CameraModel, view_matrix_from_pose
 from litebot.robot import Observation
-from litebot.rotations import axis_angle_to_quat, pose_to_matrix
+from litebot.rotations import pose_to_matrix
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TASKS = ("lego", "mug", "ball", "jenga", "domino")
