@@ -152,6 +152,35 @@ def view_matrix_from_pose(X_WC: np.ndarray) -> np.ndarray:
     return X_CG @ X_CW  # X_CG is its own inverse
 
 
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Pose X_WC of a camera at ``eye`` looking at ``target``, ``up`` pointing up in the picture.
+
+    Parameters
+    ----------
+    eye, target : array_like of shape (3,)
+        Metres, world frame.
+    up : array_like of shape (3,)
+        A world direction not parallel to the line of sight.
+
+    Returns
+    -------
+    X_WC : ndarray of shape (4, 4)
+        OpenCV camera frame: z along the line of sight, y down the picture.
+    """
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    norm = np.linalg.norm(x)
+    if norm < 1e-9:
+        raise ValueError("look_at: 'up' is parallel to the line of sight; pick another up vector")
+    x /= norm
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    X_WC[:3, 3] = eye
+    return X_WC
+
+
 def pose_from_view_matrix(V: np.ndarray) -> np.ndarray:
     """Inverse of :func:`view_matrix_from_pose`: the camera pose ``X_WC`` of a view matrix."""
     return np.linalg.inv(X_CG @ np.asarray(V, dtype=float))

@@ -72,8 +72,9 @@ class Robot(Protocol):
     def ee_pose(self) -> np.ndarray:
         """The current end-effector pose X_WE, ndarray of shape (4, 4)."""
 
-    def move_to(self, X_WE: np.ndarray) -> None:
-        """Move the end effector to X_WE; raise an error naming the residual if it cannot."""
+    def move_to(self, X_WE: np.ndarray, steps: Optional[int] = None) -> None:
+        """Move the end effector to X_WE along a Cartesian path of ``steps`` waypoints (the
+        arm's own choice when None); raise an error naming the residual if it cannot."""
 
     def open_gripper(self) -> None:
         """Open the gripper fully."""

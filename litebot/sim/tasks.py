@@ -38,11 +38,11 @@ class TaskOutcome:
 
 
 def rest_height(world: World, name: str) -> float:
-    """Where the task object rested after the scene settled (recorded on first call)."""
-    key = f"_rest_z_{name}"
-    if not hasattr(world, key):
-        setattr(world, key, float(world.object_pose(name)[2, 3]))
-    return getattr(world, key)
+    """Where the task object rested when the scene settled (``World.settle`` records it)."""
+    if name not in world.rest_heights:
+        raise ValueError(f"{name!r} has no resting height: build the world with World.from_trial "
+                         "or call world.settle() after adding objects")
+    return world.rest_heights[name]
 
 
 def _between_fingers(world: World, body: int) -> bool:
@@ -142,7 +142,6 @@ def scripted_solution(world: World, task: str):
         go(_down(yaw + np.pi / 2, base - 0.05 * line_x))
         go(_down(yaw + np.pi / 2, base + 0.03 * line_x))
         return keyframes
-    rest_height(world, task)
     X_grasp = grasp_pose(world, task)
     above = X_grasp.copy()
     above[2, 3] += 0.12

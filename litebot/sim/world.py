@@ -20,7 +20,7 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from ..camera import CameraModel, depth_buffer_to_metres, matrix_to_gl, view_matrix_from_pose
+from ..camera import CameraModel, depth_buffer_to_metres, look_at, matrix_to_gl, view_matrix_from_pose
 from ..robot import Observation
 from ..rotations import euler_xyz_to_quat, pose_to_matrix
 from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
@@ -165,6 +165,7 @@ class World:
         self.distractors: list = []
         self.trial: Optional[Trial] = None
         self.settle_report: dict = {}
+        self.rest_heights: dict = {}
 
     # -- life cycle --------------------------------------------------------------------------
     def close(self) -> None:
@@ -234,6 +235,8 @@ class World:
                              for b in bodies), default=0.0)
                 if speed < tol:
                     break
+        # where each task object rests: the pick checks measure the lift from here
+        self.rest_heights = {name: float(self.object_pose(name)[2, 3]) for name in self.objects}
         self.settle_report = {
             o.name if o.role == "object" else f"{o.name} (distractor)": {
                 "on_table": all(p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0][2]
@@ -316,19 +319,14 @@ class World:
                            X_WE=np.eye(4) if X_WE is None else X_WE, renderer=self.renderer,
                            near=camera.near, far=camera.far, meta={"render_seconds": seconds})
 
+    def shoulder_camera(self, size=(480, 360)):
+        """The over-the-shoulder camera of :meth:`shoulder_view`: its pose X_WV and model."""
+        camera = CameraModel(size[0], size[1], fov_deg=45.0, near=0.05, far=5.0)
+        return look_at(SHOULDER_EYE, SHOULDER_TARGET), camera
+
     def shoulder_view(self, size=(480, 360)) -> np.ndarray:
         """An over-the-shoulder picture of the scene, rgb (H, W, 3) uint8, for figures and GIFs."""
-        eye, target = np.array(SHOULDER_EYE), np.array(SHOULDER_TARGET)
-        z = target - eye
-        z /= np.linalg.norm(z)
-        x = np.cross(z, [0.0, 0.0, 1.0])
-        x /= np.linalg.norm(x)
-        y = np.cross(z, x)
-        X_WV = np.eye(4)
-        X_WV[:3, :3] = np.stack([x, y, z], axis=1)
-        X_WV[:3, 3] = eye
-        cam = CameraModel(size[0], size[1], fov_deg=45.0, near=0.05, far=5.0)
-        return self.render(X_WV, cam).rgb
+        return self.render(*self.shoulder_camera(size)).rgb
 
 
 def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:

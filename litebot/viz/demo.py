@@ -9,37 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import CameraModel, project_points
+from ..camera import project_points
 
-# An over-the-shoulder camera for pictures: the same place as litebot.sim's shoulder view.
-SHOULDER_EYE = (1.35, -0.95, 1.15)
-SHOULDER_TARGET = (0.35, 0.0, 0.5)
 OPEN_COLOUR = "tab:green"
 CLOSED_COLOUR = "tab:red"
-
-
-def look_at(eye, target) -> np.ndarray:
-    """Pose X_WV of a camera (OpenCV frame: x right, y down, z forward) at ``eye`` looking at
-    ``target`` with the world's z up in the picture.
-
-    Parameters
-    ----------
-    eye, target : array_like of shape (3,)
-        Metres, world frame.
-
-    Returns
-    -------
-    ndarray of shape (4, 4)
-    """
-    eye, target = np.asarray(eye, float), np.asarray(target, float)
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    X = np.eye(4)
-    X[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
-    X[:3, 3] = eye
-    return X
 
 
 def shoulder_picture(world, size=(480, 360)):
@@ -48,7 +21,7 @@ def shoulder_picture(world, size=(480, 360)):
     Parameters
     ----------
     world : litebot.sim.World
-        Anything with ``render(X_WC, camera)`` returning an Observation.
+        Anything with ``shoulder_camera(size)`` and ``render(X_WC, camera)``.
     size : (int, int)
         Width and height in pixels.
 
@@ -59,8 +32,7 @@ def shoulder_picture(world, size=(480, 360)):
     X_WV : ndarray of shape (4, 4)
         Pose of the picture's camera, for :func:`draw_keyframes`.
     """
-    camera = CameraModel(size[0], size[1], fov_deg=45.0, near=0.05, far=5.0)
-    X_WV = look_at(SHOULDER_EYE, SHOULDER_TARGET)
+    X_WV, camera = world.shoulder_camera(size)
     return world.render(X_WV, camera).rgb, camera.K, X_WV
 
 
