@@ -4,8 +4,9 @@ The callback is :func:`litebot.viz.camera.lift_pixel` (no ipywidgets), so the nu
 shows can be computed and tested without a browser; :func:`pixel_lift_panel` wires it to sliders.
 """
 
-import io
 from dataclasses import dataclass
+
+from ..viz import figure_png as _render
 
 
 @dataclass
@@ -28,12 +29,6 @@ class PixelLiftPanelState:
     lift: object
     figure: object
     png: bytes
-
-
-def _render(figure):
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=80)
-    return buffer.getvalue()
 
 
 def _observation_of(world_or_observation):

@@ -9,7 +9,6 @@ detector setting (and cached), brute force once per cross-check / ratio setting,
 one bare matplotlib ``Figure`` redrawn in place.
 """
 
-import io
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -17,12 +16,11 @@ import numpy as np
 
 from litebot.keypoints import detect
 from litebot.matching import brute_force, gms, outlier_filter, segmentation_filter
+from litebot.viz import figure_png
 
 
 def _render(figure):
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=72)
-    return buffer.getvalue()
+    return figure_png(figure, dpi=72)
 
 
 def _figure(size, rows=1, cols=1, **kwargs):

@@ -4,12 +4,12 @@
 computed and tested without a browser; :func:`rotation_panel` wires it to sliders.
 """
 
-import io
 from dataclasses import dataclass
 
 import numpy as np
 
 from litebot import rotations
+from ..viz import figure_png as _render
 
 
 @dataclass
@@ -74,12 +74,6 @@ class RotationPanelState:
     rotation: SliderRotation
     figure: object
     png: bytes
-
-
-def _render(figure):
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=80)
-    return buffer.getvalue()
 
 
 def _describe(rotation):

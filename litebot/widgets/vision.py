@@ -11,16 +11,9 @@ Sections: ``noise_panel`` (thesis 4.1).
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 
-
-def _png(figure, dpi: int = 80) -> bytes:
-    """A figure rendered to PNG bytes, for a ``widgets.Image``."""
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi)
-    return buffer.getvalue()
-
+from ..viz import figure_png as _png
 
 # -- noise_panel (thesis 4.1: sensitivity of the modified Kabsch-Umeyama to noise) ---------------
 @dataclass
