@@ -117,6 +117,8 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
     }
     for slider in sliders.values():
         slider.style.description_width = "initial"
+        # they set the jog step for the next click and redraw nothing: the browser test knows
+        slider.add_class("litebot-setting")
     name = widgets.Text(value=f"my-{task}", description="name", layout=widgets.Layout(width="220px"))
     status = widgets.HTML()
     images = {"wrist": widgets.Image(format="png", width=WRIST_PX, height=WRIST_PX),
