@@ -174,3 +174,13 @@ def test_bad_world_arguments():
         World(image_size=0)
     with pytest.raises(RendererError):
         World(renderer="vulkan")
+
+
+def test_light_direction_changes_the_picture_not_the_depth():
+    views = []
+    for light in (None, [-1.0, 0.5, 0.3]):
+        with World(image_size=64, renderer="tiny", light_direction=light) as w:
+            w.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+            views.append(w.capture())
+    assert np.abs(views[0].rgb.astype(float) - views[1].rgb).mean() > 5.0
+    np.testing.assert_allclose(views[0].depth, views[1].depth, atol=1e-5)

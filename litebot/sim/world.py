@@ -106,6 +106,9 @@ class World:
         thesis's images.
     time_step : float
         Physics time step in seconds.
+    light_direction : array_like of shape (3,), optional
+        Direction towards the light in the world frame; None keeps PyBullet's default. Shifting it
+        is one of the knobs for a simulated sim-to-real gap (thesis 5.5).
 
     Examples
     --------
@@ -116,7 +119,7 @@ class World:
     """
 
     def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
-                 table: str = "wood", time_step: float = 1.0 / 240.0):
+                 table: str = "wood", time_step: float = 1.0 / 240.0, light_direction=None):
         if renderer not in RENDERERS:
             raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
         if table not in ("wood", "grey"):
@@ -146,6 +149,7 @@ class World:
         p.setGravity(0, 0, -9.81, physicsClientId=self.client)
         p.setTimeStep(time_step, physicsClientId=self.client)
         self.time_step = time_step
+        self.light_direction = None if light_direction is None else [float(x) for x in light_direction]
         self.plane = p.loadURDF("plane.urdf", physicsClientId=self.client)
         self.table = p.loadURDF("table/table.urdf", TABLE_POSITION,
                                 list(euler_xyz_to_quat([0.0, 0.0, np.pi / 2])), useFixedBase=True,
@@ -308,7 +312,7 @@ class World:
         with _quiet_stdout():
             w, h, rgba, buf, seg = p.getCameraImage(
                 camera.width, camera.height, matrix_to_gl(view), matrix_to_gl(proj), renderer=renderer,
-                shadow=0, physicsClientId=self.client)[:5]
+                shadow=0, physicsClientId=self.client, **self._light())[:5]
         seconds = time.perf_counter() - t0
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
         depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(h, w),
@@ -318,6 +322,9 @@ class World:
                            K=camera.K, X_WC=np.asarray(X_WC, dtype=float),
                            X_WE=np.eye(4) if X_WE is None else X_WE, renderer=self.renderer,
                            near=camera.near, far=camera.far, meta={"render_seconds": seconds})
+
+    def _light(self) -> dict:
+        return {} if self.light_direction is None else {"lightDirection": self.light_direction}
 
     def shoulder_camera(self, size=(480, 360)):
         """The over-the-shoulder camera of :meth:`shoulder_view`: its pose X_WV and model."""
