@@ -1,0 +1,672 @@
+"""Choosing the demonstration to follow from the live wrist view alone (thesis 3.4, 5.3, 5.4).
+
+LiteBot is given a corpus of demonstrations, one per task, and no hint from a person: it must
+pick the demonstration whose context image looks most like the live view (3.4). The thesis (after
+DINOBot) embeds both images with the DINO vision transformer and ranks by cosine similarity; it
+names removing that last AI component the project's "logical conclusion" (5.4, chapter 6), and
+explains why a plain HOG of the image will not do: HOG is a concatenation of cells, so it encodes
+*where* the object is, while retrieval must encode only *what* it is, position being the job of
+trajectory transfer.
+
+:func:`retrieve` offers both, behind one interface:
+
+``method="classical"`` (the default; no neural network)
+    1. *Blobs.* The depth foreground (:func:`litebot.foreground.foreground_from_depth`: what
+       stands above the table plane; a real RGB-D camera gives it too) is split into objects by
+       proximity: pixels closer than ``cluster_m`` (5 cm; dominoes stand 4 cm apart) on the table join one blob, so a domino
+       line is one object and a distractor beside the mug is another.
+    2. *A global descriptor per blob*, invariant to where the blob sits in the frame and how it
+       is turned: a hue/saturation/value histogram of the blob's pixels (colour), and metric
+       shape from depth: its height above the table (m), the footprint of one of its parts (m²,
+       the median connected part, so two dominoes and ten compare alike), the elongation of its
+       lifted points' principal axes, and the number of parts. A blob cut by the image border
+       has a truncated footprint; then only "the live part is not larger" is checked.
+    3. *Shortlist.* A similarity ``exp(-distance)`` for every (live blob, demonstration blob)
+       pair, weighted by the live blob's salience (central, whole blobs count most: the robot
+       was pointed at the task's object); a demonstration scores its best pair. This stage only
+       reads cached vectors and costs well under a millisecond per hundred demonstrations.
+    4. *Re-rank* the ``top_k`` best by the number of GMS-consistent ORB matches (3.7) between
+       the live foreground and each one's cached keypoints; a textured object (jenga's print,
+       the ball's checks) is thus confirmed by its texture.
+
+``method="dino"``
+    The thesis's way: the CLS embedding of DINO (:mod:`litebot.vit`) of the 224x224 centre crop,
+    compared by cosine similarity. Needs weights from a local file (``vit_weights=PATH``).
+
+Every method's per-demonstration descriptors are computed once and stored in the
+demonstration's folder as ``embeddings/<method>-v<version>.npz`` (5.3), keyed by a hash of the
+context's contents (and for DINO of the weights), so a re-recorded demonstration is detected
+and its descriptors recomputed: :func:`ensure_embeddings`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from litebot.demo import Corpus, Demonstration, load_corpus
+from litebot.foreground import foreground_from_depth
+from litebot.robot import Observation
+
+__all__ = ["RetrievalError", "RetrievalWarning", "Ranking", "BlobDescriptor", "METHODS",
+           "retrieve", "describe_blobs", "ensure_embeddings", "similarity_matrix",
+           "context_hash", "LOW_SCORE"]
+
+METHODS = ("classical", "dino")
+VERSIONS = {"classical": 1, "dino": 1}
+EMBEDDINGS_DIR = "embeddings"
+
+#: Below this best score :func:`retrieve` says the corpus may lack the live view's task.
+LOW_SCORE = {"classical": 0.3, "dino": 0.5}
+
+# colour histogram: 12 hues x 2 saturations for coloured pixels, 4 values for grey ones
+N_HUE, N_SAT, N_VAL = 12, 2, 4
+GREY_SAT = 0.25  # HSV saturation below which a pixel is grey (black, white, wood in shadow)
+SHAPE_FIELDS = ("log_height", "log_part_area", "elongation", "log_parts", "truncated",
+                "cx", "cy")
+N_COLOUR = N_HUE * N_SAT + N_VAL
+#: distance weights: colour (Hellinger), log height, log part area, elongation, log part count
+WEIGHTS = dict(colour=3.0, height=1.5, area=1.0, elongation=1.0, parts=0.3)
+
+
+class RetrievalError(ValueError):
+    """A corpus that cannot be retrieved from (empty, mixed renderers) or a method that cannot
+    run (missing weights); the message says what to do."""
+
+
+class RetrievalWarning(UserWarning):
+    """Retrieval ran but its answer deserves doubt (low score, live renderer differs, ...)."""
+
+
+# -- result ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Ranking:
+    """The corpus ranked against one live view.
+
+    Attributes
+    ----------
+    method : str
+    names : tuple of str
+        Demonstration names, best first.
+    scores : ndarray of shape (N,)
+        Their scores, aligned with ``names``, descending; in [0, 1] for "classical", cosine
+        similarity in [-1, 1] for "dino".
+    seconds : dict of str -> float
+        Wall time of each stage and ``"total"``.
+    message : str
+        A warning (low best score: the corpus may lack the task; the best candidate is still
+        returned), empty otherwise.
+    detail : dict
+        Method-specific numbers (shortlist scores, match counts, blob descriptors of the live view).
+    """
+
+    method: str
+    names: Tuple[str, ...]
+    scores: np.ndarray
+    seconds: dict
+    message: str = ""
+    detail: dict = None
+
+    @property
+    def best(self) -> str:
+        """Name of the best demonstration."""
+        return self.names[0]
+
+    @property
+    def best_score(self) -> float:
+        return float(self.scores[0])
+
+    def score_of(self, name: str) -> float:
+        return float(self.scores[self.names.index(name)])
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+# -- blobs and their descriptors (classical) ---------------------------------------------------
+
+@dataclass(frozen=True)
+class BlobDescriptor:
+    """Global descriptors of the foreground objects of one capture.
+
+    Attributes
+    ----------
+    colour : ndarray of shape (B, N_COLOUR)
+        Square roots of each blob's normalised colour histogram (so the Hellinger distance is a
+        Euclidean one divided by sqrt 2).
+    shape : ndarray of shape (B, len(SHAPE_FIELDS))
+        log height (m), log median part area (m²), elongation (1 - minor/major principal
+        spread, in [0, 1]), log number of parts, truncated (1 when the blob touches the image
+        border), centroid (cx, cy) as a fraction of the image size.
+    labels : ndarray of shape (H, W), int32
+        Blob label per pixel (0 background), for figures; not cached.
+    """
+
+    colour: np.ndarray
+    shape: np.ndarray
+    labels: np.ndarray = None
+
+    def __len__(self) -> int:
+        return len(self.colour)
+
+
+def _colour_hist(rgb_pixels: np.ndarray) -> np.ndarray:
+    hsv = cv2.cvtColor(rgb_pixels.reshape(-1, 1, 3), cv2.COLOR_RGB2HSV_FULL).reshape(-1, 3)
+    h, s, v = hsv[:, 0] / 256.0, hsv[:, 1] / 255.0, hsv[:, 2] / 255.0
+    grey = s < GREY_SAT
+    hist = np.zeros(N_COLOUR)
+    hb = np.minimum((h * N_HUE).astype(int), N_HUE - 1)
+    sb = np.minimum(((s - GREY_SAT) / (1 - GREY_SAT) * N_SAT).astype(int), N_SAT - 1)
+    np.add.at(hist, hb[~grey] * N_SAT + sb[~grey], 1.0)
+    vb = np.minimum((v[grey] * N_VAL).astype(int), N_VAL - 1)
+    np.add.at(hist, N_HUE * N_SAT + vb, 1.0)
+    return np.sqrt(hist / max(hist.sum(), 1.0))
+
+
+def _cluster(obs: Observation, mask: np.ndarray, height: np.ndarray, radius_px: int) -> np.ndarray:
+    """Label map of the foreground grouped into objects.
+
+    Connected parts closer than ``2 radius_px`` are candidates to join (a domino line is ten
+    parts 4 cm apart); within such a proximity cluster, parts join only when they look alike
+    (colour Hellinger distance < 0.4, heights within a factor 1.6), so a distractor standing
+    beside the object stays a blob of its own.
+    """
+    k = 2 * radius_px + 1
+    grown = cv2.dilate(mask.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    _, near = cv2.connectedComponents(grown, connectivity=8)
+    n_parts, parts = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    out = np.zeros(mask.shape, np.int32)
+    if n_parts <= 1:
+        return out
+    flat_parts, flat_near = parts.ravel(), near.ravel()
+    order = np.argsort(flat_parts, kind="stable")
+    starts = np.searchsorted(flat_parts[order], np.arange(n_parts + 1))
+    groups = []  # (near label, hist, log height, [part ids], area)
+    infos = []
+    for pid in range(1, n_parts):
+        idx = order[starts[pid]:starts[pid + 1]]
+        rgb = obs.rgb.reshape(-1, 3)[idx]
+        hgt = float(np.nanpercentile(height.ravel()[idx], 95))
+        infos.append((len(idx), pid, int(flat_near[idx[0]]), _colour_hist(rgb), np.log(max(hgt, 1e-3))))
+    for size, pid, cl, hist, lh in sorted(infos, key=lambda t: -t[0]):
+        for g in groups:
+            if g[0] == cl and np.sqrt(max(0.0, 1.0 - hist @ g[1])) < 0.4 and abs(lh - g[2]) < 0.47:
+                g[3].append(pid)
+                break
+        else:
+            groups.append((cl, hist, lh, [pid]))
+    lut = np.zeros(n_parts, np.int32)
+    for gi, g in enumerate(groups, start=1):
+        lut[g[3]] = gi
+    return lut[parts]
+
+
+def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float = 2e-5,
+                   margin_m: float = 0.005) -> BlobDescriptor:
+    """Colour and metric shape descriptors of each object standing on the table.
+
+    Parameters
+    ----------
+    obs : Observation
+        rgb, metric depth, K and far are read; the segmentation is not (a real camera has none).
+    cluster_m : float
+        Parts of the foreground closer than this on the table form one blob (metres).
+    min_area_m2 : float
+        Blobs with a smaller footprint are noise (0.2 cm²).
+    margin_m : float
+        Height above the table a pixel needs to be foreground.
+
+    Returns
+    -------
+    BlobDescriptor
+        With zero rows when nothing stands above the table.
+    """
+    fg = foreground_from_depth(obs.depth, obs.K, far=obs.far, margin=margin_m)
+    h, w = obs.depth.shape
+    empty = BlobDescriptor(np.zeros((0, N_COLOUR)), np.zeros((0, len(SHAPE_FIELDS))),
+                           np.zeros((h, w), np.int32))
+    if not fg or not fg.mask.any():
+        return empty
+    K = np.asarray(obs.K, float)
+    f = 0.5 * (K[0, 0] + K[1, 1])
+    z_med = float(np.median(obs.depth[fg.mask]))
+    labels = _cluster(obs, fg.mask, fg.height, max(1, int(round(cluster_m * f / z_med / 2))))
+    _, parts = cv2.connectedComponents(fg.mask.astype(np.uint8), connectivity=8)
+    colours, shapes, keep = [], [], np.zeros_like(labels)
+    for lab in range(1, labels.max() + 1):
+        sel = labels == lab
+        rows, cols = np.nonzero(sel)
+        if len(rows) == 0:
+            continue
+        z = obs.depth[rows, cols].astype(float)
+        pix_area = (z / f) ** 2  # m² of table seen by each pixel (a top-down view)
+        if pix_area.sum() < min_area_m2:
+            continue
+        part_ids, inverse = np.unique(parts[rows, cols], return_inverse=True)
+        part_areas = np.bincount(inverse, weights=pix_area)
+        part_areas = part_areas[part_areas >= 0.1 * part_areas.max()]
+        height = float(np.nanpercentile(fg.height[rows, cols], 95))
+        x = (cols + 0.5 - K[0, 2]) / K[0, 0] * z
+        y = (rows + 0.5 - K[1, 2]) / K[1, 1] * z
+        pts = np.stack([x, y], 1)
+        ev = np.linalg.eigvalsh(np.cov((pts - pts.mean(0)).T, aweights=pix_area)) if len(pts) > 2 \
+            else np.array([1.0, 1.0])
+        elong = 1.0 - float(np.sqrt(max(ev[0], 0.0) / max(ev[1], 1e-12)))
+        truncated = float(rows.min() <= 1 or cols.min() <= 1 or rows.max() >= h - 2 or cols.max() >= w - 2)
+        shapes.append([np.log(max(height, 1e-3)), np.log(float(np.median(part_areas))), elong,
+                       np.log(len(part_areas)), truncated, (cols.mean() + 0.5) / w, (rows.mean() + 0.5) / h])
+        colours.append(_colour_hist(obs.rgb[rows, cols]))
+        keep[sel] = len(shapes)
+    if not shapes:
+        return empty
+    return BlobDescriptor(np.array(colours), np.array(shapes), keep)
+
+
+def _pair_distance(live_colour, live_shape, colour, shape) -> np.ndarray:
+    """Distance of every (live blob, demonstration blob) pair, ndarray of shape (L, B)."""
+    dc = np.sqrt(np.maximum(0.0, 1.0 - live_colour @ colour.T))  # Hellinger
+    ls, ds = live_shape[:, None, :], shape[None, :, :]
+    dh = np.abs(ls[..., 0] - ds[..., 0])
+    da = ls[..., 1] - ds[..., 1]
+    either_cut = np.maximum(ls[..., 4], ds[..., 4]) > 0
+    # a cut blob only shows part of its footprint: penalise the cut one being the larger only
+    cut_larger = np.where(ls[..., 4] > ds[..., 4], np.maximum(da, 0.0), np.maximum(-da, 0.0))
+    cut_larger = np.where((ls[..., 4] > 0) & (ds[..., 4] > 0), 0.5 * np.abs(da), cut_larger)
+    da = np.where(either_cut, cut_larger, np.abs(da))
+    de = np.where(either_cut, 0.0, np.abs(ls[..., 2] - ds[..., 2]))
+    dp = np.where(either_cut, 0.0, np.abs(ls[..., 3] - ds[..., 3]))
+    W = WEIGHTS
+    return (W["colour"] * dc + W["height"] * dh + W["area"] * da + W["elongation"] * de
+            + W["parts"] * dp)
+
+
+def _salience(shape: np.ndarray) -> np.ndarray:
+    """Weight of each live blob: the robot looks at its task's object, so central whole blobs
+    count most (1 at the centre, 0.7 at a corner; x0.85 when cut by the border)."""
+    r = np.hypot(shape[:, 5] - 0.5, shape[:, 6] - 0.5) / np.sqrt(0.5)
+    return (1.0 - 0.3 * r ** 2) * np.where(shape[:, 4] > 0, 0.85, 1.0)
+
+
+def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray,
+                     owner: np.ndarray, n_demos: int) -> np.ndarray:
+    """Best-pair similarity of each demonstration from stacked blob descriptors.
+
+    Parameters
+    ----------
+    live : BlobDescriptor
+    colour, shape : ndarray of shape (B, ...)
+        Every demonstration's blob descriptors, stacked.
+    owner : ndarray of shape (B,), int
+        Which demonstration (0..n_demos-1) each blob belongs to.
+
+    Returns
+    -------
+    ndarray of shape (n_demos,)
+        ``max over pairs of salience(live blob) * exp(-distance)``; 0 for a demonstration
+        without blobs, or when the live view has none.
+    """
+    out = np.zeros(n_demos)
+    if len(live) == 0 or len(colour) == 0:
+        return out
+    sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape))
+    best = (sim * _salience(live.shape)[:, None]).max(axis=0)
+    np.maximum.at(out, owner, best)
+    return out
+
+
+# -- ORB re-rank -----------------------------------------------------------------------------
+
+ORB_PARAMS = dict(nfeatures=500)
+
+
+def _orb(obs: Observation, margin_m: float = 0.005):
+    from litebot.keypoints import detect
+
+    fg = foreground_from_depth(obs.depth, obs.K, far=obs.far, margin=margin_m)
+    if not fg or not fg.mask.any():
+        return np.zeros((0, 2)), np.zeros((0, 32), np.uint8)
+    mask = cv2.dilate(fg.mask.astype(np.uint8), np.ones((9, 9), np.uint8))
+    feats = detect(obs.rgb, "orb", mask, **ORB_PARAMS)
+    return feats.uv.astype(np.float32), feats.descriptors.astype(np.uint8)
+
+
+def _gms_count(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo) -> int:
+    from litebot.keypoints import Features
+    from litebot.matching import brute_force, gms
+
+    if len(uv_live) < 2 or len(uv_demo) < 2:
+        return 0
+
+    def feats(uv, d, shape):
+        n = len(uv)
+        z = np.zeros(n)
+        return Features(uv.astype(float), d, z + 31, z - 1, z, z.astype(int), "orb", image_shape=shape)
+
+    m = brute_force(feats(uv_live, d_live, shape_live), feats(uv_demo, d_demo, shape_demo))
+    if len(m.query) == 0:
+        return 0
+    # GMS's grid statistics need rotation tolerance: the live object may be turned by any yaw
+    return int(gms(m, with_rotation=True).sum())
+
+
+# -- embeddings on disk (thesis 5.3) ---------------------------------------------------------
+
+def context_hash(obs: Observation) -> str:
+    """SHA-256 of the context's rgb, depth and intrinsics: a stale cache has another."""
+    h = hashlib.sha256()
+    for a in (obs.rgb, obs.depth, np.asarray(obs.K, float)):
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:32]
+
+
+def _compute(method: str, obs: Observation, options: dict) -> Dict[str, np.ndarray]:
+    if method == "classical":
+        blobs = describe_blobs(obs, **_blob_options(options))
+        uv, desc = _orb(obs)
+        return {"colour": blobs.colour, "shape": blobs.shape, "orb_uv": uv, "orb_desc": desc,
+                "image_shape": np.array(obs.rgb.shape[:2])}
+    if method == "dino":
+        from litebot import vit
+
+        model = _dino_model(options)
+        return {"embedding": vit.embed(model, obs.rgb)[0]}
+    raise RetrievalError(f"unknown method {method!r}; choose one of {METHODS}")
+
+
+def _blob_options(options: dict) -> dict:
+    return {k: options[k] for k in ("cluster_m", "min_area_m2", "margin_m") if k in options}
+
+
+def _key(method: str, obs: Observation, options: dict) -> str:
+    key = f"{method}-v{VERSIONS[method]}:{context_hash(obs)}"
+    if method == "classical" and _blob_options(options):
+        key += ":" + repr(sorted(_blob_options(options).items()))
+    if method == "dino":
+        key += ":" + _dino_model(options).weights_id
+    return key
+
+
+def _cache_path(folder: Path, method: str) -> Path:
+    return Path(folder) / EMBEDDINGS_DIR / f"{method}-v{VERSIONS[method]}.npz"
+
+
+def _read_cache(path: Path, key: str):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            return {k: z[k] for k in z.files if k != "key"}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _write_cache(path: Path, key: str, arrays: dict) -> None:
+    path.parent.mkdir(exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, key=np.array(key), **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _demo_folders(corpus: Corpus) -> Dict[str, Path]:
+    """Folder of each demonstration of a corpus read from disk (usually ``root/name``)."""
+    import json
+
+    out = {}
+    for demo in corpus.demos:
+        guess = corpus.root / demo.name
+        if (guess / "demo.json").is_file():
+            out[demo.name] = guess
+    if len(out) < len(corpus.demos):
+        for path in sorted(corpus.root.rglob("demo.json")):
+            try:
+                name = json.loads(path.read_text()).get("name")
+            except (OSError, ValueError):
+                continue
+            out.setdefault(name, path.parent)
+    return out
+
+
+def _entries(demos, folders, method, options, recompute=False):
+    """Per-demonstration descriptors, read from each folder's cache or computed (and stored)."""
+    entries, stats = [], {"read": 0, "computed": 0}
+    for demo in demos:
+        key = _key(method, demo.context, options)
+        folder = folders.get(demo.name)
+        arrays = None
+        if folder is not None and not recompute:
+            arrays = _read_cache(_cache_path(folder, method), key)
+        if arrays is None:
+            arrays = _compute(method, demo.context, options)
+            stats["computed"] += 1
+            if folder is not None and options.get("write_cache", True):
+                try:
+                    _write_cache(_cache_path(folder, method), key, arrays)
+                except OSError as e:  # a read-only corpus still retrieves, only slower
+                    warnings.warn(f"could not store embeddings in {folder}: {e}", RetrievalWarning,
+                                  stacklevel=3)
+        else:
+            stats["read"] += 1
+        entries.append(arrays)
+    return entries, stats
+
+
+def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False, **options) -> dict:
+    """Compute and store every demonstration's descriptors for ``method`` once (thesis 5.3).
+
+    Each lands in ``<demo folder>/embeddings/<method>-v<version>.npz`` with the key
+    ``<method>-v<version>:<context hash>[:<weights id>]``; a file whose key differs (the context
+    was re-recorded, the weights changed) is recomputed.
+
+    Parameters
+    ----------
+    corpus : Corpus or str or Path
+        A corpus read from disk, or its folder.
+    method : {"classical", "dino"}
+    recompute : bool
+        Recompute even when the cache is fresh.
+    **options
+        As for :func:`retrieve` (``vit_weights=`` for DINO).
+
+    Returns
+    -------
+    dict
+        ``{"read": n, "computed": n, "paths": [...]}``.
+    """
+    corpus = _as_corpus(corpus)
+    if not isinstance(corpus, Corpus):
+        raise RetrievalError("ensure_embeddings needs a corpus on disk (a Corpus or a folder); a list "
+                             "of demonstrations has no folders to store them in")
+    _check_corpus(corpus.demos)
+    folders = _demo_folders(corpus)
+    _, stats = _entries(corpus.demos, folders, method, options, recompute)
+    stats["paths"] = [str(_cache_path(folders[d.name], method)) for d in corpus.demos if d.name in folders]
+    return stats
+
+
+# -- the interface ---------------------------------------------------------------------------
+
+def _as_corpus(corpus):
+    if isinstance(corpus, (str, os.PathLike)):
+        return load_corpus(corpus)
+    if isinstance(corpus, Corpus):
+        return corpus
+    if isinstance(corpus, Demonstration):
+        return [corpus]
+    return list(corpus)
+
+
+def _check_corpus(demos: Sequence[Demonstration]) -> None:
+    if len(demos) == 0:
+        raise RetrievalError("the corpus holds no demonstrations: record one per task "
+                             "(data/record_demos.py) or pass the folder that holds them")
+    renderers = sorted({d.meta.renderer for d in demos})
+    if len(renderers) > 1:
+        by = {r: [d.name for d in demos if d.meta.renderer == r] for r in renderers}
+        raise RetrievalError(f"the corpus mixes renderers {by}: their colours differ, so their images "
+                             "cannot be compared; keep one renderer per corpus (data/demos_<renderer>)")
+    sizes = sorted({tuple(d.meta.image_size) for d in demos})
+    if len(sizes) > 1:
+        warnings.warn(f"the corpus mixes image sizes {sizes}; the classical descriptors are metric and "
+                      "cope, but re-record at one size for DINO", RetrievalWarning, stacklevel=3)
+
+
+def _low_message(method, names, scores) -> str:
+    threshold = LOW_SCORE[method]
+    if scores[0] >= threshold:
+        return ""
+    return (f"no demonstration resembles the live view closely: the best, {names[0]!r}, scores "
+            f"{scores[0]:.2f} < {threshold} ({method}); it is used anyway, but the corpus may lack "
+            "this task: record a demonstration for it")
+
+
+def retrieve(corpus, live: Observation, method: str = "classical", **options) -> Ranking:
+    """Rank a corpus of demonstrations against the live wrist view (thesis 3.4).
+
+    Parameters
+    ----------
+    corpus : Corpus, list of Demonstration, str or Path
+        The demonstrations, or the folder holding them. Descriptors of a corpus on disk are
+        cached in each demonstration's folder (:func:`ensure_embeddings`).
+    live : Observation
+        The live capture: rgb and, for "classical", metric depth, K and far.
+    method : {"classical", "dino"}
+    **options
+        classical: ``top_k`` (3) demonstrations re-ranked by ORB/GMS, ``rerank`` (True),
+        ``rerank_weight`` (0.3), ``cluster_m``, ``min_area_m2``, ``margin_m`` (see
+        :func:`describe_blobs`). dino: ``vit_weights`` (path of a DINO checkpoint),
+        ``arch`` ("vit_base8" unless the file says), ``threads``. Both: ``write_cache`` (True).
+
+    Returns
+    -------
+    Ranking
+        Every demonstration, best first; ``message`` warns when the best score is low.
+
+    Raises
+    ------
+    RetrievalError
+        An empty corpus, one mixing renderers, an unknown method, DINO without weights.
+    """
+    t_start = time.perf_counter()
+    if method not in METHODS:
+        raise RetrievalError(f"unknown method {method!r}; choose one of {METHODS}")
+    corpus = _as_corpus(corpus)
+    demos = list(corpus.demos if isinstance(corpus, Corpus) else corpus)
+    _check_corpus(demos)
+    if live.renderer != demos[0].meta.renderer:
+        warnings.warn(f"the live view comes from renderer {live.renderer!r}, the corpus from "
+                      f"{demos[0].meta.renderer!r}: colours differ", RetrievalWarning, stacklevel=2)
+    folders = _demo_folders(corpus) if isinstance(corpus, Corpus) else {}
+    seconds = {}
+    t0 = time.perf_counter()
+    entries, stats = _entries(demos, folders, method, options)
+    seconds["descriptors"] = time.perf_counter() - t0
+    names = [d.name for d in demos]
+    if method == "classical":
+        scores, detail = _classical(live, entries, seconds, options)
+    else:
+        scores, detail = _dino(live, entries, seconds, options)
+    detail["cache"] = stats
+    order = np.argsort(-scores, kind="stable")
+    names_sorted = tuple(names[i] for i in order)
+    scores_sorted = scores[order]
+    seconds["total"] = time.perf_counter() - t_start
+    message = _low_message(method, names_sorted, scores_sorted)
+    if method == "classical" and len(detail["live_blobs"]) == 0:
+        message = ("nothing stands above the table in the live view (no depth foreground): every "
+                   "score is 0; point the camera at the object and capture again")
+    return Ranking(method, names_sorted, scores_sorted, seconds, message, detail)
+
+
+def stack_entries(entries: List[dict]):
+    """Stack per-demonstration blob descriptors: (colour (B, C), shape (B, S), owner (B,))."""
+    colour = np.concatenate([e["colour"] for e in entries]) if entries else np.zeros((0, N_COLOUR))
+    shape = np.concatenate([e["shape"] for e in entries]) if entries else np.zeros((0, len(SHAPE_FIELDS)))
+    owner = np.concatenate([np.full(len(e["colour"]), i) for i, e in enumerate(entries)]).astype(int)
+    return colour, shape, owner
+
+
+def _classical(live, entries, seconds, options):
+    t0 = time.perf_counter()
+    blobs = describe_blobs(live, **_blob_options(options))
+    seconds["live_blobs"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    colour, shape, owner = stack_entries(entries)
+    short = shortlist_scores(blobs, colour, shape, owner, len(entries))
+    seconds["shortlist"] = time.perf_counter() - t0
+    detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {}}
+    if not options.get("rerank", True) or len(blobs) == 0:
+        return short, detail
+    t0 = time.perf_counter()
+    beta = float(options.get("rerank_weight", 0.3))
+    k = min(int(options.get("top_k", 3)), len(entries))
+    top = np.argsort(-short, kind="stable")[:k]
+    uv_l, d_l = _orb(live)
+    scores = (1.0 - beta) * short
+    for i in top:
+        e = entries[i]
+        n = _gms_count(uv_l, d_l, live.rgb.shape[:2], e["orb_uv"], e["orb_desc"],
+                       tuple(int(v) for v in e["image_shape"]))
+        detail["gms"][int(i)] = n
+        scores[i] += beta * n / (n + 20.0)
+    seconds["rerank"] = time.perf_counter() - t0
+    return scores, detail
+
+
+# -- DINO ------------------------------------------------------------------------------------
+
+def _dino_model(options: dict):
+    from litebot import vit
+
+    return vit.load_dino(options.get("vit_weights"), arch=options.get("arch"),
+                         threads=options.get("threads"))
+
+
+def _dino(live, entries, seconds, options):
+    from litebot import vit
+
+    t0 = time.perf_counter()
+    model = _dino_model(options)
+    seconds["load"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    q = vit.embed(model, live.rgb)[0]
+    seconds["embed_live"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    E = np.stack([e["embedding"] for e in entries])
+    scores = vit.cosine_similarity(q[None], E)[0]
+    seconds["compare"] = time.perf_counter() - t0
+    return scores, {"weights": model.weights_id}
+
+
+def similarity_matrix(corpus, lives: Sequence[Observation], method: str = "classical", **options):
+    """Scores of every live view (rows) against every demonstration (columns, corpus order).
+
+    Returns
+    -------
+    names : tuple of str
+    S : ndarray of shape (len(lives), len(names))
+    rankings : list of Ranking
+    """
+    corpus = _as_corpus(corpus)
+    demos = list(corpus.demos if isinstance(corpus, Corpus) else corpus)
+    names = tuple(d.name for d in demos)
+    rankings = [retrieve(corpus, obs, method, **options) for obs in lives]
+    S = np.array([[r.score_of(n) for n in names] for r in rankings])
+    return names, S, rankings
