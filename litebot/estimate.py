@@ -68,7 +68,12 @@ class EstimateConfig:
         Dilation of the detection mask, pixels: keeps corners on the object's outline.
     crop_margin_px : int
         Detection runs on the mask's bounding box grown by this margin (ORB's patches and
-        pyramid borders need it), pixels.
+        pyramid borders need it), pixels of the detection scale.
+    detect_size : int or None
+        Captures whose longer side exceeds this are detected on a crop shrunk by
+        ``detect_size / max(H, W)`` and the keypoints scaled back: at 1024 ORB then sees the
+        structures it sees at 512 (measured: 4 mug inliers at full resolution, 18 shrunk) in a
+        quarter of the pixels. None detects at full resolution.
     cross_check : bool
         Mutual nearest neighbours only (brute force, 3.7.2).
     ratio : float or None
@@ -123,6 +128,9 @@ class EstimateConfig:
         Margin of that visibility test, pixels.
     keypoint_tolerance_m : float
         The keypoint-started ICP is kept if its residual exceeds the fan's by at most this.
+    icp_accept_m : float or None
+        Reliable keypoints whose trimmed ICP refinement fits within this RMS are kept without
+        running the yaw fan (which costs more than the rest of ICP); None always runs the fan.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
     """
@@ -132,6 +140,7 @@ class EstimateConfig:
     mask_keypoints: bool = True
     mask_dilate_px: int = 3
     crop_margin_px: int = 40
+    detect_size: int | None = 512
     cross_check: bool = True
     ratio: float | None = None
     use_gms: bool = True
@@ -159,6 +168,7 @@ class EstimateConfig:
     covisible: bool = True
     border_px: int = 4
     keypoint_tolerance_m: float = 0.001
+    icp_accept_m: float | None = 0.003
     seed: int = 0
 
     def __post_init__(self):
@@ -304,16 +314,26 @@ def _foreground(obs, config: EstimateConfig) -> Foreground:
 def _detect(rgb, mask, config: EstimateConfig) -> Features:
     """Keypoints inside ``mask``, detected on the crop of its bounding box (plus a margin for
     the descriptor patches) and reported in full-image pixels: ORB's pyramid then costs the
-    object's area, not the image's."""
+    object's area, not the image's. Images larger than ``config.detect_size`` are detected at
+    that scale (the crop is shrunk, the keypoints scaled back), so a 1024 capture shows ORB the
+    structures of a 512 one."""
     if mask is None or not mask.any():
         return detect(rgb, config.method, mask, **config.features)
     h, w = mask.shape
     rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
-    m = config.crop_margin_px
+    s = min(1.0, config.detect_size / max(h, w)) if config.detect_size else 1.0
+    m = int(np.ceil(config.crop_margin_px / s))
     r0, r1 = max(0, rows[0] - m), min(h, rows[-1] + 1 + m)
     c0, c1 = max(0, cols[0] - m), min(w, cols[-1] + 1 + m)
-    f = detect(np.ascontiguousarray(rgb[r0:r1, c0:c1]), config.method, mask[r0:r1, c0:c1],
-               **config.features)
+    img, sub = rgb[r0:r1, c0:c1], mask[r0:r1, c0:c1]
+    if s < 1.0:
+        size = (max(1, round((c1 - c0) * s)), max(1, round((r1 - r0) * s)))
+        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        sub = cv2.resize(sub.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST)
+    f = detect(np.ascontiguousarray(img), config.method, sub, **config.features)
+    if s < 1.0:  # continuous pixel coordinates scale linearly (centres at +0.5 at both scales)
+        scale = np.array([(c1 - c0) / img.shape[1], (r1 - r0) / img.shape[0]])
+        f = replace(f, uv=f.uv * scale, size=f.size * scale.mean())
     return replace(f, uv=f.uv + np.array([c0, r0], float), image_shape=(h, w))
 
 
@@ -333,10 +353,9 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     h, w = mask.shape
     # A grid stride that leaves about 4 x icp_points points: ICP subsamples anyway.
     s = max(int(config.point_stride),
-            int(np.sqrt(mask.sum() / max(1, 4 * config.icp_points))))
-    sub = np.zeros_like(mask)
-    sub[::s, ::s] = mask[::s, ::s]
-    rows, cols = np.nonzero(sub)
+            int(np.sqrt(np.count_nonzero(mask) / max(1, 4 * config.icp_points))))
+    rows, cols = np.nonzero(mask[::s, ::s])
+    rows, cols = rows * s, cols * s
     z = obs.depth[rows, cols].astype(float)
     K = obs.K
     uv = np.stack([cols + 0.5, rows + 0.5], axis=1)
@@ -349,15 +368,20 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     r_px = 0.5 * config.cluster_m * K[0, 0] / depth
     g = max(1, int(r_px // 4))
     hc, wc = -(-h // g), -(-w // g)
-    coarse = np.zeros((hc * g, wc * g), np.uint8)
-    coarse[:h, :w] = mask
-    coarse = coarse.reshape(hc, g, wc, g).max(axis=(1, 3))
+    m8 = mask.view(np.uint8)
+    # A cell is set when any of its pixels is: a g x g dilation anchored at the cell's corner,
+    # read at the corners (OpenCV's separable max filter; the image edge replicates).
+    coarse = cv2.dilate(m8, np.ones((g, g), np.uint8), anchor=(0, 0),
+                        borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else m8
     r = max(1, int(round(r_px / g)))
-    joined = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    _, labels = cv2.connectedComponents(joined, connectivity=8)
-    labels = labels.astype(np.int32)[np.arange(h)[:, None] // g, np.arange(w)[None, :] // g]
-    labels[~mask] = 0
-    return ObjectCloud(p_W, uv, labels[rows, cols], labels)
+    joined = cv2.dilate(np.ascontiguousarray(coarse),
+                        cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    _, labels_c = cv2.connectedComponents(joined, connectivity=8)
+    # Nearest-neighbour upscaling by the integer factor g reads cell (row // g, col // g).
+    labels = cv2.resize(labels_c.astype(np.int32), (wc * g, hc * g),
+                        interpolation=cv2.INTER_NEAREST)[:h, :w]
+    labels = np.ascontiguousarray(labels) * mask
+    return ObjectCloud(p_W, uv, labels[rows, cols], labels.astype(np.int32, copy=False))
 
 
 def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np.ndarray:
@@ -503,6 +527,30 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
     return again if again else res
 
 
+def _icp_decide(src, dst, X_kp, config):
+    """ICP from the keypoint estimate ``X_kp`` (None when unreliable) and, unless that fits
+    within ``config.icp_accept_m``, from the yaw fan; returns (fit, decided, residuals)."""
+    if X_kp is not None and config.icp_accept_m is not None:
+        refined = _icp(src, dst, X_kp, 1, config)
+        if refined and refined.rms <= config.icp_accept_m:
+            return refined, "keypoints", {"keypoints": refined.rms}
+    # One fan for both starts: with reliable keypoints its hypothesis 0 is the keypoint estimate.
+    fan = _icp(src, dst, X_kp, config.n_yaw, config)
+    decided = "icp"
+    residuals = {"fan": float(fan.residuals.min()) if fan else float("inf")}
+    if X_kp is not None and fan:
+        residuals["keypoints"] = float(fan.residuals[0])
+        if fan.hypothesis == 0:
+            decided = "keypoints"
+        elif fan.residuals[0] <= fan.residuals[fan.hypothesis] + config.keypoint_tolerance_m:
+            # A shape symmetric in depth (the jenga block turned by 180 degrees) fits as well
+            # either way; only the keypoints (its texture) tell which, so keep their yaw.
+            decided = "keypoints"
+    if not fan:
+        return fan, decided, residuals
+    return _icp(src, dst, X_kp if decided == "keypoints" else fan.X, 1, config), decided, residuals
+
+
 def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
                     demo_features: DemoFeatures | None = None) -> MotionEstimate:
     """Estimate the object's motion from the demonstration scene to the live one.
@@ -589,22 +637,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     seconds["cloud"] = time.perf_counter() - t0
     counts["points_demo"], counts["points_live"] = len(src), len(dst)
     t0 = time.perf_counter()
-    # One fan for both starts: with reliable keypoints its hypothesis 0 is the keypoint estimate.
     X_kp = alignment.as_matrix() if reliable else None
-    fan = _icp(src, dst, X_kp, config.n_yaw, config)
-    chosen, decided = fan, "icp"
-    residuals = {"fan": float(fan.residuals.min()) if fan else float("inf")}
-    if reliable and fan:
-        residuals["keypoints"] = float(fan.residuals[0])
-        if fan.hypothesis == 0:
-            decided = "keypoints"
-        elif fan.residuals[0] <= fan.residuals[fan.hypothesis] + config.keypoint_tolerance_m:
-            # A shape symmetric in depth (the jenga block turned by 180 degrees) fits as well
-            # either way; only the keypoints (its texture) tell which, so keep their yaw.
-            decided = "keypoints"
-    start = X_kp if decided == "keypoints" else fan.X
-    if fan:
-        chosen = _icp(src, dst, start, 1, config)
+    chosen, decided, residuals = _icp_decide(src, dst, X_kp, config)
     chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     seconds["icp"] = time.perf_counter() - t0
     if not chosen:

@@ -117,7 +117,7 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
     rng = np.random.default_rng(rng)
     h, w = depth.shape
     valid = valid_depth(depth, far)
-    n_valid = int(valid.sum())
+    n_valid = int(np.count_nonzero(valid))
     if n_valid < 3:
         return _fail(depth.shape, start, f"all-background depth: only {n_valid} pixels nearer than "
                      f"the far plane ({far} m); is the camera looking at the table?")
@@ -156,10 +156,15 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
     if offset < 0:  # orient towards the camera (the origin of C)
         normal, offset = -normal, -offset
 
-    ray_dot = normal[0] * a[None, :] + normal[1] * b[:, None] + np.float32(normal[2])
+    # Every full-resolution pass in float32 and in place: at 1024 x 1024 they are most of the time.
+    n32 = normal.astype(np.float32)
+    height = b[:, None] * n32[1] + n32[2]
+    height = height + a[None, :] * n32[0]                              # ray . normal, (H, W)
+    height *= depth
+    height += np.float32(offset)
+    height[~valid] = np.nan
     with np.errstate(invalid="ignore"):
-        height = np.where(valid, depth * ray_dot + np.float32(offset), np.nan).astype(np.float32)
-        share = float((np.abs(height) < inlier_distance).sum() / n_valid)
+        share = float(np.count_nonzero(np.abs(height) < inlier_distance) / n_valid)
         mask = height > margin
     if share < min_inlier_share:
         return _fail(depth.shape, start, f"no dominant plane: the best plane holds {share:.0%} of the "
