@@ -5,9 +5,12 @@ motions, one wrist pose 0.7 m above the midpoint) is rendered, the demonstration
 (prepare_demo, not timed: it is done once per demonstration) and the live side is estimated
 ``--repeats`` times. Prints the median seconds of each stage as a markdown table, with the total
 of every stage after the render, then per object the matches after each stage and the errors
-of the estimated motion (translation of the object's origin; rotation raw and symmetry-aware).
+of the estimated motion (translation of the object's origin; rotation raw and symmetry-aware),
+and a last line with the median and worst object's total per size against issue 4's target
+(30 ms at 512, 60 ms at 1024). Two untimed warm-up calls precede the repeats; the machine is
+shared, so read medians of several runs.
 
-    .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 7]
+    .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 15] [--warmup 2]
 """
 
 from __future__ import annotations
@@ -24,17 +27,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
+#: Issue 4's budget for every stage after the render, ms, per image size.
+TARGET_MS = {512: 30.0, 1024: 60.0}
+
 STAGES = ("foreground", "orb", "matching", "gms", "segmentation", "outlier", "lifting", "solve",
           "cloud", "icp")
 
 
-def run(size: int, repeats: int, config: EstimateConfig):
+def run(size: int, repeats: int, config: EstimateConfig, warmup: int = 2):
     rows = {}
     for name in CASES:
         t0 = time.perf_counter()
         (obs_demo, obs_live), (X_demo, X_live) = scene_pair(name, image_size=size)
         render = obs_live.meta.get("render_seconds", (time.perf_counter() - t0) / 2)
         demo = prepare_demo(obs_demo, config)
+        for _ in range(warmup):  # first calls pay for imports, allocations and OpenCV's set-up
+            estimate_motion(obs_demo, obs_live, config, demo)
         runs = [estimate_motion(obs_demo, obs_live, config, demo) for _ in range(repeats)]
         est = runs[-1]
         med = {k: float(np.median([r.seconds.get(k, 0.0) for r in runs])) for k in STAGES}
@@ -63,10 +71,20 @@ def print_tables(size: int, rows) -> None:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args(argv)
+    summary = []
     for size in args.sizes:
-        print_tables(size, run(size, args.repeats, EstimateConfig()))
+        rows = run(size, args.repeats, EstimateConfig(), args.warmup)
+        print_tables(size, rows)
+        totals = [1000 * med["total"] for _, med, _, _ in rows.values()]
+        target = TARGET_MS.get(size)
+        verdict = "" if target is None else (
+            f" (target {target:.0f}: {'met' if max(totals) <= target else 'not met'})")
+        summary.append(f"{np.median(totals):.1f} ms median, {max(totals):.1f} ms worst object "
+                       f"at {size}{verdict}")
+    print("\ntotal after render: " + "; ".join(summary))
 
 
 if __name__ == "__main__":

@@ -16,14 +16,17 @@ matches right, the rotation 87-94 degrees off) and the plain red mug has nothing
 3. lifting to the world frame with each capture's camera pose (3.8);
 4. a robust solve: RANSAC over Algorithm 1 with an inlier distance in metres, then a refit;
 5. ICP of the demonstration's object points onto the live ones, in the world frame, about the
-   table normal (world z), started from the keypoint estimate and from a fan of yaws; the keypoint
-   start is kept when the keypoints were reliable and its residual is as low as the fan's (a
-   symmetric shape such as the jenga block fits as well turned by 180 degrees; only its texture
-   tells), else the fan's best wins.
+   table normal (world z). Reliable keypoints start it alone, and a trimmed fit within
+   ``icp_accept_m`` keeps their estimate. Otherwise ICP starts from a fan of yaws as well; the
+   keypoint start is kept when the keypoints were reliable and its residual is as low as the
+   fan's (a symmetric shape such as the jenga block fits as well turned by 180 degrees; only its
+   texture tells), else the fan's best wins.
 
-The object's points are the foreground component (clustered by proximity, so a domino line is one
-object) holding most keypoint inliers, or the largest near the image centre; both clouds are
-clipped to what the other view could see, since objects may stand partly out of frame.
+Captures larger than ``detect_size`` (512) are detected at that scale, so ORB sees the same
+structures at 1024 as at 512 and costs the same. The object's points are the foreground
+component (clustered by proximity, so a domino line is one object) holding most keypoint
+inliers, or the largest near the image centre; both clouds are clipped to what the other view
+could see, since objects may stand partly out of frame.
 
 The result ``X_motion`` maps demonstration-scene world points onto live-scene world points: the
 object's motion ``X_WO_live X_WO_demo^-1``. Moving the end effector by it is trajectory transfer.
@@ -107,7 +110,8 @@ class EstimateConfig:
     icp_points, icp_coarse_points : int
         Source subsample of ICP's refinement and of its coarse stage over all hypotheses.
     icp_iterations, icp_coarse_iterations : int
-        Their iteration caps.
+        Their iteration caps (5 coarse iterations rank the fan as well as 8 did on the five
+        thesis objects, ICP alone, at 512 and 1024).
     icp_trim : float
         Share of closest pairs the final ICP fits (trimmed ICP: partial views, perspective).
     icp_fan_trim : float
@@ -159,7 +163,7 @@ class EstimateConfig:
     icp_points: int = 300
     icp_coarse_points: int = 100
     icp_iterations: int = 15
-    icp_coarse_iterations: int = 8
+    icp_coarse_iterations: int = 5
     icp_trim: float = 0.9
     icp_fan_trim: float = 1.0
     icp_fan_iterations: int = 3

@@ -139,3 +139,20 @@ def test_blank_rgb_with_icp_still_estimates_from_depth(scenes):
 def test_config_rejects_unknown_segmentation():
     with pytest.raises(ValueError, match="segmentation"):
         EstimateConfig(segmentation="sam")
+
+
+@pytest.fixture(scope="module")
+def scenes_1024():
+    return {name: scene_pair(name, image_size=1024) for name in CASES}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_motion_within_5mm_and_3deg_at_1024(scenes_1024, name):
+    (obs_demo, obs_live), (X_demo, X_live) = scenes_1024[name]
+    config = EstimateConfig()
+    est = estimate_motion(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
+    assert est, est.message
+    t_err, rot, sym = motion_errors(name, est.X_motion, X_demo, X_live)
+    assert t_err < 0.005, f"{name}: {t_err * 1000:.1f} mm ({est.decided})"
+    if name != "ball":
+        assert sym < MAX_ROTATION_DEG.get(name, 3.0), f"{name}: {sym:.1f} deg ({est.decided})"
