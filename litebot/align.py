@@ -1,0 +1,470 @@
+"""Aligning the wrist camera to the live object (thesis 3.9, Algorithm 2 lines 2-10).
+
+Two loops, both over the :class:`litebot.robot.Robot` protocol only (capture, ee_pose, move_to):
+
+``"thesis"``
+    Algorithm 2 as the thesis ran it. Each pass captures, matches, lifts both images' keypoints
+    into the **world** frame with their own camera poses (3.8), solves the modified
+    Kabsch-Umeyama with the live points as P and the demonstration points as Q (the end of 3.8:
+    the swapped order returns the end-effector move ``t, R`` directly), moves the end effector by
+    ``t`` and turns it in place by ``R``, then computes the mean keypoint error and stops once it
+    is below the threshold (0.2 m in the thesis; line 10's "until error > threshold" is read as
+    the loop's stopping test). Consequence, kept on purpose: both ends of each match are
+    world points of a static object, so the world-frame error is the object's displacement
+    between the scenes whatever the arm does. It is below 0.2 m for every test of Table 4.1, so
+    the loop ends after one pass: one-shot pose estimation, not servoing. (Were it above, each
+    further pass would move the arm by the same ``t`` again; ``max_iterations`` bounds that.)
+
+``"closed"`` (default)
+    A closed loop in the **camera** frame. Each iteration captures and estimates the object's
+    motion ``X_motion`` (demo world to live world) with :func:`litebot.estimate.estimate_motion`
+    (robust matches, RANSAC, ICP). The camera must stand to the live object as the demo camera
+    stood to the demo object: ``X_WC_target = X_motion X_WC_demo``, i.e. (the camera rides on
+    the hand) ``X_WE_target = X_motion X_WE_demo``. The error is measured between the object's
+    points as the live camera sees them and as the demo camera saw them, ``p_C_live`` against
+    ``p_C_demo`` (mean distance, mm); the end effector steps towards the target (step clipped)
+    until the error is below the threshold (2 mm), the iterations run out, or the error grows
+    twice in a row (then it returns to the best pose measured).
+
+Neither loop runs forever. When a capture yields no estimate (nothing in view, no keypoints:
+the thesis's arm moved randomly until it found some), the arm returns to the start pose and
+tries a short, fixed pattern of poses (higher, and shifted along +-x, +-y), then raises
+:class:`AlignmentFailed` listing what it tried.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
+from .lifting import lift_matches
+from .robot import Observation, Robot
+from .rotations import matrix_to_quat, pose_to_matrix, quat_slerp
+
+LOOPS = ("closed", "thesis")
+
+#: The bounded search when nothing is found (world-frame offsets from the start pose, metres).
+SEARCH_OFFSETS = ((0.0, 0.0, 0.10), (0.08, 0.0, 0.05), (-0.08, 0.0, 0.05),
+                  (0.0, 0.08, 0.05), (0.0, -0.08, 0.05), (0.0, 0.0, 0.20))
+
+
+class AlignmentFailed(RuntimeError):
+    """No pose of the bounded search gave an estimate; ``tried`` lists (pose, why) per pose."""
+
+    def __init__(self, message: str, tried: list):
+        super().__init__(message)
+        self.tried = tried
+
+
+@dataclass(frozen=True)
+class AlignConfig:
+    """Every threshold of :func:`align`.
+
+    Attributes
+    ----------
+    loop : {"closed", "thesis"}
+    threshold_mm : float
+        Stop when the mean keypoint error is below this, millimetres: the closed loop's camera-
+        frame error (2 mm), or the thesis's world-frame error (200 mm = its 0.2 m).
+    max_iterations : int
+        Captures at most (the search's are not counted).
+    max_step_m, max_step_deg : float
+        Largest translation (metres) and rotation (degrees) of one step of the closed loop; a
+        longer step is shortened along the same path (positions linear, orientation slerp).
+    move_steps : int or None
+        Waypoints of each alignment move (the robot's own choice when None).
+    search_offsets : tuple of (dx, dy, dz)
+        Poses of the bounded search, world-frame offsets from the start pose, metres.
+    error_points : int
+        Object points the closed loop's error is averaged over (a subsample), count.
+    """
+
+    loop: str = "closed"
+    threshold_mm: float = 2.0
+    max_iterations: int = 8
+    max_step_m: float = 0.25
+    max_step_deg: float = 90.0
+    move_steps: Optional[int] = None
+    search_offsets: Tuple[Tuple[float, float, float], ...] = SEARCH_OFFSETS
+    error_points: int = 400
+
+    def __post_init__(self):
+        if self.loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {self.loop!r}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """One capture of an alignment loop and the step it led to.
+
+    Attributes
+    ----------
+    index : int
+    X_WE : ndarray of shape (4, 4)
+        End-effector pose at the capture.
+    counts : dict of str -> int
+        Keypoints and matches after each stage (:attr:`MotionEstimate.counts`).
+    error_mm : float
+        Mean keypoint error, millimetres: camera frame (closed) or world frame (thesis).
+    keypoint_error_mm : float
+        Mean distance of the matched inlier keypoints, each lifted into its own camera frame,
+        millimetres (``nan`` without three inliers). The closed loop's direct measurement.
+    step : ndarray of shape (4, 4)
+        The move taken after this capture, ``X_WE_next X_WE^-1`` (identity when none).
+    decided : str
+        What decided the estimate (``"keypoints"``, ``"icp"``, or ``""``).
+    seconds : dict of str -> float
+        Wall time of each stage: capture, the estimate's stages, move.
+    estimate : MotionEstimate
+    live : Observation
+        The capture (for match drawings).
+    """
+
+    index: int
+    X_WE: np.ndarray
+    counts: dict
+    error_mm: float
+    keypoint_error_mm: float
+    step: np.ndarray
+    decided: str
+    seconds: dict
+    estimate: MotionEstimate = field(repr=False)
+    live: Observation = field(repr=False)
+
+    def to_json(self) -> dict:
+        return {"index": self.index, "X_WE": np.round(self.X_WE, 6).tolist(),
+                "counts": {k: int(v) for k, v in self.counts.items()},
+                "error_mm": _num(self.error_mm), "keypoint_error_mm": _num(self.keypoint_error_mm),
+                "step": np.round(self.step, 6).tolist(), "decided": self.decided,
+                "seconds": {k: round(float(v), 4) for k, v in self.seconds.items()}}
+
+
+@dataclass(frozen=True)
+class AlignResult:
+    """Outcome of :func:`align`.
+
+    Attributes
+    ----------
+    loop : str
+    iterations : list of Iteration
+    offset : ndarray of shape (4, 4)
+        ``X_WE_final X_WE_demo^-1``: the accumulated motion, the trajectory's offset (3.5).
+    X_WE_demo, X_WE_final : ndarray of shape (4, 4)
+    converged : bool
+        The error fell below the threshold.
+    reason : str
+        Why the loop stopped.
+    align_seconds : float
+        From the first live capture to aligned, seconds (the thesis's 6.11 s figure, 4.3).
+    searched : list of (list, str)
+        Poses of the bounded search that were tried (position, what happened), if any.
+    """
+
+    loop: str
+    iterations: List[Iteration]
+    offset: np.ndarray
+    X_WE_demo: np.ndarray
+    X_WE_final: np.ndarray
+    converged: bool
+    reason: str
+    align_seconds: float
+    searched: list = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return self.converged
+
+    @property
+    def errors_mm(self) -> np.ndarray:
+        return np.array([it.error_mm for it in self.iterations])
+
+    def to_json(self) -> dict:
+        return {"loop": self.loop, "converged": self.converged, "reason": self.reason,
+                "align_seconds": round(self.align_seconds, 4),
+                "offset": np.round(self.offset, 6).tolist(),
+                "X_WE_demo": np.round(self.X_WE_demo, 6).tolist(),
+                "X_WE_final": np.round(self.X_WE_final, 6).tolist(),
+                "searched": [[list(map(float, p)), why] for p, why in self.searched],
+                "iterations": [it.to_json() for it in self.iterations]}
+
+
+def _num(x: float):
+    return None if not np.isfinite(x) else round(float(x), 4)
+
+
+# -- geometry ----------------------------------------------------------------------------------
+
+def clipped_step(X_from: np.ndarray, X_to: np.ndarray, max_step_m: float,
+                 max_step_deg: float) -> np.ndarray:
+    """The pose a fraction ``s`` of the way from ``X_from`` to ``X_to``, ``s <= 1`` the largest
+    keeping the translation under ``max_step_m`` metres and the rotation under ``max_step_deg``
+    degrees (positions linear, orientation by slerp), ndarray of shape (4, 4)."""
+    dist = float(np.linalg.norm(X_to[:3, 3] - X_from[:3, 3]))
+    R = X_to[:3, :3] @ X_from[:3, :3].T
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    s = min(1.0, max_step_m / dist if dist > 0 else 1.0, max_step_deg / angle if angle > 0 else 1.0)
+    if s >= 1.0:
+        return np.array(X_to, dtype=float)
+    q = quat_slerp(matrix_to_quat(X_from[:3, :3]), matrix_to_quat(X_to[:3, :3]), s)
+    return pose_to_matrix((1 - s) * X_from[:3, 3] + s * X_to[:3, 3], q)
+
+
+def _to_frame(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
+    return p_B @ X_AB[:3, :3].T + X_AB[:3, 3]
+
+
+def camera_error_mm(X_motion: np.ndarray, p_W_demo: np.ndarray, X_WC_demo: np.ndarray,
+                    X_WC_live: np.ndarray) -> float:
+    """Mean distance between demo-object points seen from the live and the demo camera, mm.
+
+    ``p_C_demo = X_WC_demo^-1 p``, ``p_C_live = X_WC_live^-1 X_motion p`` for the demo object's
+    points ``p`` (demo world frame, shape (N, 3), metres). Zero exactly when the live camera stands
+    to the live object as the demo camera stood to the demo object (3.5).
+    """
+    p_C_demo = _to_frame(np.linalg.inv(X_WC_demo), p_W_demo)
+    p_C_live = _to_frame(np.linalg.inv(X_WC_live) @ X_motion, p_W_demo)
+    return float(1000.0 * np.linalg.norm(p_C_live - p_C_demo, axis=1).mean())
+
+
+def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation,
+                  trim: float = 0.8, stride: int = 2) -> float:
+    """Mean distance from the demo object's points, in the demo camera's frame, to the nearest
+    live foreground point in the live camera's frame (the closest ``trim`` share), mm.
+
+    The closed loop's error: zero when the live camera sees the object where the demo camera saw
+    it (3.5), and blind to a symmetric object's equivalent poses (the lego brick turned by 90
+    degrees looks the same), which a per-point correspondence is not. ``inf`` when nothing
+    stands on the table in the live view.
+    """
+    from scipy.spatial import cKDTree
+
+    from .camera import depth_to_points
+    from .foreground import foreground_from_depth
+
+    fg = foreground_from_depth(live.depth, live.K, far=live.far)
+    if not fg or not fg.mask.any():
+        return float("inf")
+    mask = np.zeros_like(fg.mask)
+    mask[::stride, ::stride] = fg.mask[::stride, ::stride]
+    p_C_live, _ = depth_to_points(live.depth, live.K, live.far, mask)
+    if len(p_C_live) < 3:
+        return float("inf")
+    p_C_demo = _to_frame(np.linalg.inv(X_WC_demo), p_W_demo)
+    d = np.sort(cKDTree(p_C_live).query(p_C_demo)[0])
+    return float(1000.0 * d[:max(1, int(trim * len(d)))].mean())
+
+
+def _inlier_pairs(est: MotionEstimate, obs_demo: Observation, obs_live: Observation):
+    """The solve's inlier keypoints, lifted in each camera's frame and in the world frame."""
+    if est.matches is None or est.alignment is None or not est.alignment:
+        return None
+    uv_l, uv_d = est.matches.kept()
+    lifted = lift_matches(uv_l, uv_d, obs_live.depth, obs_demo.depth, obs_live.K, obs_demo.K,
+                          obs_live.X_WC, obs_demo.X_WC, far=obs_live.far)
+    inl = est.alignment.inliers
+    if len(inl) != len(lifted) or inl.sum() < 3:
+        return None
+    return (lifted.p_live_C[inl], lifted.p_demo_C[inl], lifted.p_live_W[inl], lifted.p_demo_W[inl])
+
+
+def _demo_points(est: MotionEstimate, features: DemoFeatures, pairs, n: int) -> np.ndarray | None:
+    if features.cloud is not None and len(features.cloud.p_W) >= 3:
+        p = features.cloud.p_W
+    elif pairs is not None:
+        p = pairs[3]
+    else:
+        return None
+    if len(p) > n:
+        p = p[np.random.default_rng(0).choice(len(p), n, replace=False)]
+    return p
+
+
+# -- the loops ---------------------------------------------------------------------------------
+
+def _pos(X) -> list:
+    return np.round(np.asarray(X)[:3, 3], 3).tolist()
+
+
+def _capture(robot: Robot, seconds: dict) -> Observation:
+    t0 = time.perf_counter()
+    obs = robot.capture()
+    seconds["capture"] = time.perf_counter() - t0
+    return obs
+
+
+def _move(robot: Robot, X: np.ndarray, steps, seconds: dict) -> None:
+    t0 = time.perf_counter()
+    robot.move_to(X, steps=steps)
+    seconds["move"] = time.perf_counter() - t0
+
+
+def _move_or_halve(robot, X_here, X_next, steps, seconds, tries: int = 3):
+    """Move to ``X_next``; if the arm refuses (out of reach along the way), try half the step,
+    up to ``tries`` times. Returns the pose moved to and, if all were refused, why."""
+    why = ""
+    for _ in range(tries):
+        try:
+            _move(robot, X_next, steps, seconds)
+            return X_next, ""
+        except RuntimeError as e:  # e.g. UnreachableError: the arm did not move
+            why = f"{type(e).__name__}: {e}"
+            X_next = clipped_step(X_here, X_next, 0.5 * np.linalg.norm(X_next[:3, 3] - X_here[:3, 3]),
+                                  0.5 * _angle_deg(X_here, X_next))
+    return X_here, why
+
+
+def _angle_deg(X_a, X_b) -> float:
+    R = X_b[:3, :3] @ X_a[:3, :3].T
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+
+
+def _estimate(obs_demo, live, config, features) -> MotionEstimate:
+    return estimate_motion(obs_demo, live, config, demo_features=features)
+
+
+def _usable(est: MotionEstimate, loop: str) -> bool:
+    if loop == "thesis":
+        return est.alignment is not None and bool(est.alignment)
+    return bool(est)
+
+
+def _search(robot, obs_demo, X_start, est_config, features, config, first_why, tried):
+    """Return to the start pose, then the search pattern; the first usable (obs, estimate, s)."""
+    poses = [X_start]
+    for d in config.search_offsets:
+        X = np.array(X_start, dtype=float)
+        X[:3, 3] += d
+        poses.append(X)
+    for X in poses:
+        seconds = OrderedDict()
+        try:
+            _move(robot, X, config.move_steps, seconds)
+        except RuntimeError as e:  # out of reach: say so and go on
+            tried.append((_pos(X), f"{type(e).__name__}: {e}"))
+            continue
+        live = _capture(robot, seconds)
+        est = _estimate(obs_demo, live, est_config, features)
+        if _usable(est, config.loop):
+            tried.append((_pos(X), "estimate found"))
+            return live, est, seconds
+        tried.append((_pos(X), est.message or "no keypoint alignment"))
+    lines = "; ".join(f"{p}: {why}" for p, why in tried)
+    raise AlignmentFailed(
+        f"no estimate from the start pose ({first_why}) nor from {len(poses)} search poses "
+        f"(start, higher, +-x, +-y): {lines}. Is the object in view of the demonstration's "
+        "start pose? Check the scene, or record a demonstration from a wider view.", tried)
+
+
+def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
+          estimate_config: EstimateConfig = EstimateConfig(),
+          demo_features: DemoFeatures | None = None) -> AlignResult:
+    """Align the end effector to the live object, starting from the current pose (Algorithm 2).
+
+    Parameters
+    ----------
+    robot : Robot
+        Only ``capture``, ``ee_pose`` and ``move_to`` are called.
+    demo : Demonstration
+        Its ``context`` (captured at ``context.X_WE``) is the image to align to.
+    config : AlignConfig
+        The loop and its thresholds (see the module docstring).
+    estimate_config : EstimateConfig
+        Matches, filters and solver (``litebot.estimate.THESIS`` for the thesis's).
+    demo_features : DemoFeatures, optional
+        ``prepare_demo(demo.context, estimate_config)``, computed once per demonstration.
+
+    Returns
+    -------
+    AlignResult
+        Falsy when the loop stopped without converging (its ``reason`` says why); the arm is
+        then at the best pose measured.
+
+    Raises
+    ------
+    AlignmentFailed
+        No estimate at the start pose nor at any pose of the bounded search.
+    """
+    t_start = time.perf_counter()
+    obs_demo = demo.context
+    X_WE_demo = np.asarray(obs_demo.X_WE, dtype=float)
+    features = demo_features if demo_features is not None else prepare_demo(obs_demo, estimate_config)
+    X_start = np.asarray(robot.ee_pose(), dtype=float)
+    iterations, searched = [], []
+    converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
+    seconds = OrderedDict()
+    live = _capture(robot, seconds)
+    for i in range(config.max_iterations):
+        est = _estimate(obs_demo, live, estimate_config, features)
+        if not _usable(est, config.loop):
+            if searched:
+                raise AlignmentFailed(f"lost the object at iteration {i}: {est.message}", searched)
+            live, est, extra = _search(robot, obs_demo, X_start, estimate_config, features, config,
+                                       est.message or "no keypoint alignment", searched)
+            seconds.update({f"search_{k}": v for k, v in extra.items()})
+        seconds.update(est.seconds)
+        X_here = np.asarray(live.X_WE, dtype=float)
+        pairs = _inlier_pairs(est, obs_demo, live)
+        kp_err = (float(1000 * np.linalg.norm(pairs[0] - pairs[1], axis=1).mean())
+                  if pairs is not None else float("nan"))
+        t0 = time.perf_counter()
+        if config.loop == "thesis":
+            # Algorithm 2 lines 7-9: move by t, turn in place by R, error in the world frame.
+            a = est.alignment
+            X_next = np.eye(4)
+            X_next[:3, :3] = a.R @ X_here[:3, :3]
+            X_next[:3, 3] = X_here[:3, 3] + a.t
+            err = (float(1000 * np.linalg.norm(pairs[2] - pairs[3], axis=1).mean())
+                   if pairs is not None else float(1000 * a.rms))
+            done = None  # the error is checked after the move (line 10)
+        else:
+            p = _demo_points(est, features, pairs, config.error_points)
+            err = view_error_mm(p, obs_demo.X_WC, live) if p is not None else kp_err
+            X_target = est.X_motion @ X_WE_demo
+            X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
+            done = err < config.threshold_mm
+        seconds["error"] = time.perf_counter() - t0
+        last = i == config.max_iterations - 1
+        moving = not done and not (last and config.loop == "closed")
+        step = X_next @ np.linalg.inv(X_here) if moving else np.eye(4)
+        unreachable = ""
+        if moving:
+            X_next, unreachable = _move_or_halve(robot, X_here, X_next, config.move_steps, seconds)
+            step = X_next @ np.linalg.inv(X_here) if not unreachable else np.eye(4)
+        iterations.append(Iteration(i, X_here, dict(est.counts), err, kp_err, step, est.decided,
+                                    dict(seconds), est, live))
+        if config.loop == "thesis" and err < config.threshold_mm:
+            converged, reason = True, (f"world-frame keypoint error {err:.0f} mm < "
+                                       f"{config.threshold_mm:.0f} mm after the move")
+            break
+        if done:
+            converged, reason = True, f"camera-frame error {err:.2f} mm < {config.threshold_mm} mm"
+            break
+        errs = [it.error_mm for it in iterations]
+        if unreachable:
+            reason = f"stopped at iteration {i}: the step was refused ({unreachable})"
+            break
+        if config.loop == "closed" and len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3]:
+            best = iterations[int(np.argmin(errs))]
+            seconds = OrderedDict()
+            _move(robot, best.X_WE, config.move_steps, seconds)
+            reason = (f"diverged: error grew twice in a row ({errs[-3]:.1f}, {errs[-2]:.1f}, "
+                      f"{errs[-1]:.1f} mm); back to the best pose (iteration {best.index})")
+            break
+        if last:
+            if config.loop == "closed":
+                best = iterations[int(np.argmin(errs))]
+                if best.index != i:
+                    _move(robot, best.X_WE, config.move_steps, OrderedDict())
+                    reason += f"; back to the best pose (iteration {best.index})"
+            break
+        seconds = OrderedDict()
+        live = _capture(robot, seconds)
+    X_final = np.asarray(robot.ee_pose(), dtype=float)
+    return AlignResult(config.loop, iterations, X_final @ np.linalg.inv(X_WE_demo), X_WE_demo,
+                       X_final, converged, reason, time.perf_counter() - t_start, searched)
