@@ -66,7 +66,7 @@ VERSIONS = {"classical": 1, "dino": 1}
 EMBEDDINGS_DIR = "embeddings"
 
 #: Below this best score :func:`retrieve` says the corpus may lack the live view's task.
-LOW_SCORE = {"classical": 0.3, "dino": 0.5}
+LOW_SCORE = {"classical": 0.2, "dino": 0.5}
 
 # colour histogram: 12 hues x 2 saturations for coloured pixels, 4 values for grey ones
 N_HUE, N_SAT, N_VAL = 12, 2, 4
@@ -496,6 +496,8 @@ def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False
                              "of demonstrations has no folders to store them in")
     _check_corpus(corpus.demos)
     folders = _demo_folders(corpus)
+    if method == "dino":
+        options = {**options, "_model": _dino_model(options)}
     _, stats = _entries(corpus.demos, folders, method, options, recompute)
     stats["paths"] = [str(_cache_path(folders[d.name], method)) for d in corpus.demos if d.name in folders]
     return stats
@@ -575,6 +577,10 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
                       f"{demos[0].meta.renderer!r}: colours differ", RetrievalWarning, stacklevel=2)
     folders = _demo_folders(corpus) if isinstance(corpus, Corpus) else {}
     seconds = {}
+    if method == "dino":
+        t0 = time.perf_counter()
+        options = {**options, "_model": _dino_model(options)}
+        seconds["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     entries, stats = _entries(demos, folders, method, options)
     seconds["descriptors"] = time.perf_counter() - t0
@@ -635,6 +641,8 @@ def _classical(live, entries, seconds, options):
 def _dino_model(options: dict):
     from litebot import vit
 
+    if options.get("_model") is not None:  # loaded once per call of retrieve / ensure_embeddings
+        return options["_model"]
     return vit.load_dino(options.get("vit_weights"), arch=options.get("arch"),
                          threads=options.get("threads"))
 
@@ -642,9 +650,7 @@ def _dino_model(options: dict):
 def _dino(live, entries, seconds, options):
     from litebot import vit
 
-    t0 = time.perf_counter()
     model = _dino_model(options)
-    seconds["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     q = vit.embed(model, live.rgb)[0]
     seconds["embed_live"] = time.perf_counter() - t0

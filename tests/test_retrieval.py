@@ -1,0 +1,145 @@
+"""Demonstration retrieval (thesis 3.4, 5.3, 5.4): :func:`litebot.retrieval.retrieve`.
+
+The live scenes are Table 4.1's live poses, captured from the demonstration's start pose and from
+one common look pose above the table; sim captures are made once per module.
+"""
+
+import shutil
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from litebot.demo import load_corpus
+from litebot.retrieval import (RetrievalError, RetrievalWarning, ensure_embeddings, retrieve,
+                               stack_entries, shortlist_scores, describe_blobs)
+
+DEMOS = Path(__file__).resolve().parents[1] / "data" / "demos"
+NAMES = ("lego", "mug", "ball", "jenga", "domino")
+
+
+@pytest.fixture(scope="module")
+def corpus_dir(tmp_path_factory):
+    """A copy of data/demos, so that cached embeddings never land in the repository."""
+    out = tmp_path_factory.mktemp("corpus") / "demos"
+    shutil.copytree(DEMOS, out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def corpus(corpus_dir):
+    return load_corpus(corpus_dir)
+
+
+@pytest.fixture(scope="module")
+def lives(corpus):
+    from litebot.scenes import DEFAULT_TRIAL
+    from litebot.sim.groundtruth import table_trial
+    from litebot.sim.world import World, start_pose
+
+    look = start_pose((0.5, 0.02), height=0.65)
+    out = {}
+    for name in NAMES:
+        with World.from_trial(table_trial(name, "live"), image_size=512) as world:
+            for pose, X in (("demo", corpus[name].context.X_WE), ("look", look)):
+                world.move_to(X, teleport=True)
+                out[name, pose] = world.capture()
+    with World.from_trial(DEFAULT_TRIAL, image_size=512) as world:  # a mug with a lego beside it
+        world.move_to(look, teleport=True)
+        out["mug+lego", "look"] = world.capture()
+    return out
+
+
+@pytest.mark.parametrize("pose", ["demo", "look"])
+@pytest.mark.parametrize("name", NAMES)
+def test_classical_picks_the_table_4_1_demo(corpus, lives, name, pose):
+    r = retrieve(corpus, lives[name, pose])
+    assert r.best == name, f"{name} from the {pose} pose: {list(zip(r.names, r.scores.round(2)))}"
+    assert r.method == "classical" and len(r) == len(NAMES)
+    assert np.all(np.diff(r.scores) <= 0)
+
+
+def test_distractor_beside_the_mug(corpus, lives):
+    r = retrieve(corpus, lives["mug+lego", "look"])
+    assert r.best == "mug"
+    assert r.names[1] == "lego"  # the distractor's demonstration is the runner-up
+    assert len(r.detail["live_blobs"]) == 2
+
+
+def test_corpus_as_folder_or_list(corpus_dir, corpus, lives):
+    obs = lives["ball", "look"]
+    assert retrieve(corpus_dir, obs).best == "ball"
+    assert retrieve(list(corpus.demos), obs).best == "ball"
+
+
+def test_empty_corpus_refused(lives, tmp_path):
+    with pytest.raises(RetrievalError, match="no demonstrations"):
+        retrieve([], lives["mug", "look"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(RetrievalError):
+            retrieve(tmp_path, lives["mug", "look"])
+
+
+def test_mixed_renderers_refused(corpus, lives):
+    demos = list(corpus.demos)
+    demos[0] = replace(demos[0], meta=replace(demos[0].meta, renderer="tiny"))
+    with pytest.raises(RetrievalError, match="mixes renderers"):
+        retrieve(demos, lives["mug", "look"])
+
+
+def test_live_renderer_differs_warns(corpus, lives):
+    obs = replace(lives["mug", "look"], renderer="tiny")
+    with pytest.warns(RetrievalWarning, match="renderer"):
+        retrieve(corpus, obs)
+
+
+def test_missing_demo_gives_best_candidate_with_low_score(corpus, lives):
+    without = [d for d in corpus.demos if d.name != "domino"]
+    r = retrieve(without, lives["domino", "look"])
+    assert r.best in {d.name for d in without}
+    assert r.best_score < 0.2 and "lack" in r.message
+    assert retrieve(corpus, lives["domino", "look"]).message == ""
+
+
+def test_nothing_in_view(corpus, lives):
+    obs = lives["mug", "look"]
+    table_only = replace(obs, depth=np.full_like(obs.depth, np.median(obs.depth)))
+    r = retrieve(corpus, table_only)
+    assert "nothing stands" in r.message and r.best_score == 0.0
+
+
+def test_embeddings_cached_and_recomputed_when_stale(corpus_dir, lives):
+    c = load_corpus(corpus_dir)
+    first = ensure_embeddings(c, "classical")
+    paths = [Path(p) for p in first["paths"]]
+    assert len(paths) == 5 and all(p.is_file() for p in paths)
+    assert all(p.parent.name == "embeddings" and p.name == "classical-v1.npz" for p in paths)
+    assert ensure_embeddings(c, "classical")["computed"] == 0
+    r = retrieve(c, lives["lego", "look"])
+    assert r.detail["cache"] == {"read": 5, "computed": 0}
+    # a re-recorded context (another hash) makes its cached descriptors stale
+    demos = list(c.demos)
+    i = [d.name for d in demos].index("lego")
+    ctx = demos[i].context
+    rgb = ctx.rgb.copy()
+    rgb[0, 0] ^= 1
+    stale = replace(c, demos=tuple(replace(d, context=replace(ctx, rgb=rgb)) if j == i else d
+                                   for j, d in enumerate(demos)))
+    assert ensure_embeddings(stale, "classical")["computed"] == 1
+
+
+def test_shortlist_over_1000_is_fast(corpus):
+    import time
+
+    entries = [describe_blobs(d.context) for d in corpus.demos]
+    colour = np.concatenate([np.repeat(e.colour, 200, 0) for e in entries])
+    shape = np.concatenate([np.repeat(e.shape, 200, 0) for e in entries])
+    owner = np.arange(len(colour))
+    live = entries[1]
+    t0 = time.perf_counter()
+    s = shortlist_scores(live, colour, shape, owner, len(colour))
+    assert time.perf_counter() - t0 < 0.05
+    assert s.shape == (1000,) and np.argmax(s) // 200 == 1
