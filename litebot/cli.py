@@ -2,6 +2,11 @@
 
 ``litebot demo`` builds the default scene, moves the arm to the demonstration start pose,
 captures the wrist view and writes ``out/wrist_rgb.png`` and ``out/wrist_depth.png``.
+
+``litebot run`` runs LiteBot on one trial in a fresh simulated world (the default trial unless
+``--suite FILE --trial ID`` or ``--trial-json`` says otherwise), checks the task with the
+simulator's ground truth, and writes ``out/<trial id>/``: ``report.json``, the match drawing of
+every alignment iteration, the error curve and a GIF of the run seen over the shoulder.
 """
 
 from __future__ import annotations
@@ -67,6 +72,80 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _trial(args):
+    from .scenes import DEFAULT_TRIAL, load_suite, trial_from_json
+
+    if args.trial_json:
+        return trial_from_json(args.trial_json)
+    if args.suite:
+        if not args.trial:
+            raise ValueError("--suite needs --trial ID")
+        return load_suite(args.suite)[args.trial]
+    if args.trial:
+        raise ValueError("--trial needs --suite FILE (or give the trial with --trial-json)")
+    return DEFAULT_TRIAL
+
+
+def cmd_run(args) -> int:
+    from .bot import LiteBot, dumps, preset
+    from .demo import load_corpus
+    from .sim import World
+    from .sim.tasks import check
+    from .viz.run import (FrameRecorder, error_curve_figure, iteration_matches_figure,
+                          save_figure, write_gif)
+
+    trial = _trial(args)
+    config = preset(args.preset)
+    if args.size:
+        config = config.replace(image_size=args.size)
+    if args.renderer:
+        config = config.replace(renderer=args.renderer)
+    if config.retrieval == "fixed" and config.fixed_demo is None:
+        config = config.replace(fixed_demo=trial.task)  # the thesis's memory test (4.3)
+    out = Path(args.out) / trial.id
+    out.mkdir(parents=True, exist_ok=True)
+    corpus = load_corpus(args.demos)
+    bot = LiteBot(corpus, config)
+    t0 = time.perf_counter()
+    with World.from_trial(trial, renderer=config.renderer, image_size=config.image_size) as world:
+        t_scene = time.perf_counter() - t0
+        recorder = FrameRecorder(world, lambda: world.shoulder_view((240, 180)), pieces=args.gif_pieces)
+        recorder.snap()
+        result = bot.run(recorder)
+        outcome = check(world, trial.task)
+        recorder.snap()
+    report = result.to_json()
+    report.update(trial=trial.to_json(), scene_seconds=round(t_scene, 3),
+                  task_check={"success": outcome.success, "message": outcome.message})
+    (out / "report.json").write_text(json.dumps(report, indent=1))
+    written = [out / "report.json"]
+    if result.align is not None:
+        for it in result.align.iterations:
+            written.append(save_figure(iteration_matches_figure(it, bot.demos[result.demo].context),
+                                       out / f"matches_{it.index:02d}.png"))
+        written.append(save_figure(error_curve_figure(result.align, config.align.threshold_mm),
+                                   out / "error_curve.png"))
+    written.append(write_gif(recorder.frames, out / "run.gif"))
+
+    print(f"litebot run: trial {trial.id!r} (task {trial.task}), preset {config.name!r}, "
+          f"{config.image_size}px {world.renderer}")
+    r = result.ranking
+    print(f"  demonstration: {result.demo!r} ({r.method}, score {r.best_score:.2f})"
+          + (f" - {r.message}" if r.message else ""))
+    if result.align is not None:
+        for it in result.align.iterations:
+            print(f"  iteration {it.index}: error {it.error_mm:8.2f} mm, {it.counts.get('inliers', 0)} "
+                  f"inliers, decided {it.decided or '-'}")
+        a = result.align
+        print(f"  {a.reason}; align {a.align_seconds:.2f} s")
+        print("  offset: translation " + str(np.round(a.offset[:3, 3], 4).tolist()) + " m, yaw "
+              f"{np.degrees(np.arctan2(a.offset[1, 0], a.offset[0, 0])):.1f} deg")
+    print(f"  outcome: {result.status} - {result.message}")
+    print(f"  task check (simulator): {'SUCCESS' if outcome.success else 'FAILED'} - {outcome.message}")
+    print(f"  total {result.timings.get('total', 0):.1f} s; wrote {len(written)} files to {out}/")
+    return 0 if outcome.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="litebot", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -77,6 +156,17 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--height", type=float, default=0.65, help="start pose height in metres")
     demo.add_argument("--trial-json", help="a trial as JSON instead of the default scene")
     demo.set_defaults(func=cmd_demo)
+    run = sub.add_parser("run", help="run LiteBot on one trial and check the task")
+    run.add_argument("--suite", help="suite JSON file holding the trial")
+    run.add_argument("--trial", help="trial id in the suite")
+    run.add_argument("--trial-json", help="a trial as JSON (default: the default trial, mug-1)")
+    run.add_argument("--preset", default="default", help="configuration preset (default, thesis)")
+    run.add_argument("--demos", default="data/demos", help="folder of demonstrations")
+    run.add_argument("--out", default="out", help="output folder (default: out)")
+    run.add_argument("--size", type=int, help="override the preset's wrist image size")
+    run.add_argument("--renderer", choices=["auto", "egl", "tiny"], help="override the renderer")
+    run.add_argument("--gif-pieces", type=int, default=3, help="GIF frames per arm move")
+    run.set_defaults(func=cmd_run)
     return parser
 
 

@@ -1,0 +1,145 @@
+"""Figures of a LiteBot run: the alignment error curve, match drawings per iteration, the
+transferred trajectories, and an animated GIF of the run recorded through the robot protocol."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, List, Optional
+
+import numpy as np
+
+from ..demo import keyframes_to_poses
+from ..rotations import matrix_to_quat, pose_to_matrix, quat_slerp
+
+
+def draw_error_curve(ax, align_result, threshold_mm: Optional[float] = None):
+    """Mean keypoint error per iteration (log scale), with the threshold when given."""
+    errs = align_result.errors_mm
+    ax.semilogy(np.arange(len(errs)), np.maximum(errs, 1e-3), "o-", label="error")
+    if threshold_mm is not None:
+        ax.axhline(threshold_mm, color="tab:red", ls="--", lw=1, label=f"threshold {threshold_mm:g} mm")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("mean keypoint error (mm)")
+    ax.set_title(f"{align_result.loop} loop: {'converged' if align_result.converged else 'not converged'}")
+    ax.set_xticks(np.arange(len(errs)))
+    ax.legend(loc="upper right", fontsize=8)
+    return ax
+
+
+def error_curve_figure(align_result, threshold_mm: Optional[float] = None):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    draw_error_curve(ax, align_result, threshold_mm)
+    fig.tight_layout()
+    return fig
+
+
+def iteration_matches_figure(iteration, demo_context):
+    """The live capture of one iteration beside the demonstration context, with its matches
+    after every filter stage (:func:`litebot.viz.matching.draw_match_stages`)."""
+    import matplotlib.pyplot as plt
+
+    from .matching import draw_match_stages, side_by_side
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    est = iteration.estimate
+    if est.matches is not None and len(est.matches.query):
+        draw_match_stages(ax, iteration.live.rgb, demo_context.rgb, est.matches)
+    else:
+        ax.imshow(side_by_side(iteration.live.rgb, demo_context.rgb)[0])
+        ax.axis("off")
+    ax.set_title(f"iteration {iteration.index}: error {iteration.error_mm:.1f} mm "
+                 f"({iteration.decided or 'no estimate'}); live | demonstration", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def draw_trajectories(ax, trajectories: dict, marks=None):
+    """Top view (x, y) of keyframe trajectories, ``{label: (K, 8) keyframes}``, with an arrow
+    along each pose's gripper x axis; ``marks`` = {label: (N, 2) points} (e.g. dominoes)."""
+    for label, kf in trajectories.items():
+        poses, _ = keyframes_to_poses(kf)
+        xy = poses[:, :2, 3]
+        line, = ax.plot(xy[:, 0], xy[:, 1], "o-", label=label)
+        ax.quiver(xy[:, 0], xy[:, 1], poses[:, 0, 1], poses[:, 1, 1], color=line.get_color(),
+                  scale=25, width=0.004)
+    for label, pts in (marks or {}).items():
+        pts = np.asarray(pts)
+        ax.plot(pts[:, 0], pts[:, 1], "s", ms=5, alpha=0.6, label=label)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=8)
+    return ax
+
+
+def save_figure(fig, path) -> Path:
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_gif(frames: List[np.ndarray], path, size=(240, 180), max_frames: int = 60,
+              frame_ms: int = 120) -> Path:
+    """Write rgb frames (H, W, 3) uint8 as an animated GIF, resized to ``size`` and thinned to
+    at most ``max_frames`` (the last frame is held a little longer)."""
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("no frames to write")
+    idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int))
+    images = [Image.fromarray(frames[i]).resize(size, Image.BILINEAR).convert(
+        "P", palette=Image.ADAPTIVE, colors=128) for i in idx]
+    durations = [frame_ms] * (len(images) - 1) + [frame_ms * 8]
+    path = Path(path)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=durations, loop=0,
+                   optimize=True)
+    return path
+
+
+class FrameRecorder:
+    """A :class:`litebot.robot.Robot` that forwards to another and grabs a picture as it moves.
+
+    Each ``move_to`` is split into ``pieces`` consecutive moves along the same straight path
+    (positions linear, orientations by slerp), and ``grab()`` is called after each piece; so a
+    run of a dozen moves yields a few dozen frames. ``grab`` is any callable returning an rgb
+    image, e.g. the simulator's ``world.shoulder_view`` (the pipeline never sees the frames).
+    """
+
+    def __init__(self, robot, grab: Callable[[], np.ndarray], pieces: int = 3):
+        self.robot = robot
+        self.grab = grab
+        self.pieces = pieces
+        self.frames: List[np.ndarray] = []
+
+    def snap(self) -> None:
+        self.frames.append(np.asarray(self.grab()))
+
+    def capture(self):
+        return self.robot.capture()
+
+    def ee_pose(self):
+        return self.robot.ee_pose()
+
+    def move_to(self, X_WE, steps=None):
+        X0 = np.asarray(self.robot.ee_pose(), dtype=float)
+        X1 = np.asarray(X_WE, dtype=float)
+        q0, q1 = matrix_to_quat(X0[:3, :3], project=True), matrix_to_quat(X1[:3, :3], project=True)
+        n = self.pieces
+        for k in range(1, n + 1):
+            s = k / n
+            X = X1 if k == n else pose_to_matrix((1 - s) * X0[:3, 3] + s * X1[:3, 3], quat_slerp(q0, q1, s))
+            self.robot.move_to(X, steps=None if steps is None else max(1, steps // n))
+            self.snap()
+
+    def open_gripper(self):
+        self.robot.open_gripper()
+        self.snap()
+
+    def close_gripper(self):
+        self.robot.close_gripper()
+        self.snap()
