@@ -9,7 +9,7 @@ setup:
 	@VENV=$(VENV) bash scripts/setup.sh
 
 demo: setup
-	$(PY) -m litebot.cli demo --out out
+	$(PY) -m litebot.cli run --out out
 
 test: setup
 	LITEBOT_FAST=1 $(PY) -m pytest -q -m "not browser"

@@ -82,6 +82,9 @@ class AlignConfig:
         Poses of the bounded search, world-frame offsets from the start pose, metres.
     error_points : int
         Object points the closed loop's error is averaged over (a subsample), count.
+    planar : bool
+        Objects rest on the table, so keep only the motion's turn about the vertical (the
+        closed loop's target): a sphere's ICP fit may otherwise tilt the arm (seen: the ball).
     """
 
     loop: str = "closed"
@@ -92,6 +95,7 @@ class AlignConfig:
     move_steps: Optional[int] = None
     search_offsets: Tuple[Tuple[float, float, float], ...] = SEARCH_OFFSETS
     error_points: int = 400
+    planar: bool = True
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -213,6 +217,20 @@ def clipped_step(X_from: np.ndarray, X_to: np.ndarray, max_step_m: float,
         return np.array(X_to, dtype=float)
     q = quat_slerp(matrix_to_quat(X_from[:3, :3]), matrix_to_quat(X_to[:3, :3]), s)
     return pose_to_matrix((1 - s) * X_from[:3, 3] + s * X_to[:3, 3], q)
+
+
+def planar_motion(X_motion: np.ndarray, p_W: np.ndarray | None = None) -> np.ndarray:
+    """The nearest motion turning only about the world vertical, shape (4, 4): the yaw of
+    ``X_motion``'s rotation, and the translation that still takes the centroid of ``p_W`` (demo
+    object points, metres; the origin when None) where ``X_motion`` takes it."""
+    R = X_motion[:3, :3]
+    yaw = np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.eye(4)
+    out[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    centre = np.zeros(3) if p_W is None or len(p_W) == 0 else np.mean(p_W, axis=0)
+    out[:3, 3] = R @ centre + X_motion[:3, 3] - out[:3, :3] @ centre
+    return out
 
 
 def _to_frame(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
@@ -425,7 +443,8 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
         else:
             p = _demo_points(est, features, pairs, config.error_points)
             err = view_error_mm(p, obs_demo.X_WC, live) if p is not None else kp_err
-            X_target = est.X_motion @ X_WE_demo
+            X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
+            X_target = X_motion @ X_WE_demo
             X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
             done = err < config.threshold_mm
         seconds["error"] = time.perf_counter() - t0

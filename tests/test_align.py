@@ -1,0 +1,79 @@
+"""The alignment loops (thesis 3.9, Algorithm 2) on the simulator, through the Robot protocol."""
+
+import time
+
+import numpy as np
+import pytest
+
+from litebot.align import AlignConfig, AlignmentFailed, align, clipped_step
+from litebot.demo import load
+from litebot.estimate import EstimateConfig, prepare_demo
+from litebot.scenes import parse_trial
+
+pi = np.pi
+
+
+def _world(name, xy, yaw, size=512):
+    from litebot.sim import World
+
+    z = 0.455 if name == "domino" else 0.45
+    objects = [] if name is None else [
+        {"name": name, "position": [xy[0], xy[1], z], "euler": [0, 0, yaw]}]
+    trial = parse_trial({"id": "align-test", "task": name or "mug", "objects": objects or [
+        {"name": "mug", "position": [0.5, 0.6, 0.45], "euler": [0, 0, 0]}]})  # far off the table view
+    return World.from_trial(trial, image_size=size)
+
+
+def test_clipped_step_limits_translation_and_rotation():
+    X0 = np.eye(4)
+    X1 = np.eye(4)
+    X1[:3, 3] = [0.3, 0, 0]
+    c, s = np.cos(1.2), np.sin(1.2)
+    X1[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    X = clipped_step(X0, X1, 0.1, 90.0)
+    np.testing.assert_allclose(X[:3, 3], [0.1, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(np.arctan2(X[1, 0], X[0, 0]), 0.4, atol=1e-9)
+    np.testing.assert_allclose(clipped_step(X0, X1, 1.0, 180.0), X1, atol=1e-12)
+
+
+def test_closed_loop_converges_on_the_mug_of_table_4_1():
+    demo = load("data/demos/mug")
+    with _world("mug", [0.5, 0.0], -pi / 6) as world:
+        world.move_to(demo.context.X_WE, teleport=True)
+        res = align(world, demo)
+        X_true = world.object_pose("mug")
+    assert res.converged, res.reason
+    assert res.iterations[-1].error_mm < 2.0
+    assert 2 <= len(res.iterations) <= 4
+    # the offset carries the demo object's origin onto the live one's
+    p_demo = np.array([0.5, -0.05, 0.45])
+    moved = res.offset[:3, :3] @ p_demo + res.offset[:3, 3]
+    assert np.linalg.norm(moved[:2] - X_true[:2, 3]) < 0.005
+    assert res.align_seconds < 20
+    it = res.iterations[0]
+    assert it.counts["keypoints_live"] > 0 and "capture" in it.seconds and it.step.shape == (4, 4)
+    assert res.to_json()["iterations"][0]["index"] == 0
+
+
+def test_thesis_loop_ends_after_one_pass():
+    from litebot.estimate import THESIS
+
+    demo = load("data/demos/mug")
+    with _world("mug", [0.5, 0.0], -pi / 6) as world:
+        world.move_to(demo.context.X_WE, teleport=True)
+        res = align(world, demo, AlignConfig(loop="thesis", threshold_mm=200.0), THESIS)
+    assert res.converged and len(res.iterations) == 1, res.reason
+    assert "world-frame" in res.reason
+
+
+def test_empty_table_raises_after_the_bounded_search():
+    demo = load("data/demos/mug")
+    with _world(None, None, None, size=256) as world:
+        world.move_to(demo.context.X_WE, teleport=True)
+        t0 = time.perf_counter()
+        with pytest.raises(AlignmentFailed) as err:
+            align(world, demo, AlignConfig(move_steps=20))
+        assert time.perf_counter() - t0 < 30
+    tried = err.value.tried
+    assert len(tried) == 1 + len(AlignConfig().search_offsets)
+    assert "higher" in str(err.value) and "no foreground" in str(err.value)

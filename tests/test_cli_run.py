@@ -1,0 +1,28 @@
+"""``litebot run`` writes its report, figures and GIF."""
+
+import json
+
+from litebot.cli import main
+
+
+def test_run_writes_report_figures_and_gif(tmp_path, capsys):
+    code = main(["run", "--out", str(tmp_path), "--gif-pieces", "2"])
+    out = capsys.readouterr().out
+    folder = tmp_path / "mug-1"
+    report = json.loads((folder / "report.json").read_text())
+    assert report["trial"]["id"] == "mug-1" and report["demo"] == "mug"
+    assert report["task_check"]["success"] and code == 0, out
+    assert (folder / "error_curve.png").stat().st_size > 1000
+    assert len(list(folder.glob("matches_*.png"))) == len(report["align"]["iterations"])
+    gif = (folder / "run.gif").read_bytes()
+    assert gif[:6] in (b"GIF89a", b"GIF87a")
+    from PIL import Image
+    with Image.open(folder / "run.gif") as im:
+        assert im.size == (240, 180) and 10 <= im.n_frames <= 60
+    assert "task check (simulator): SUCCESS" in out
+
+
+def test_run_bad_arguments(capsys):
+    assert main(["run", "--trial", "x"]) == 2
+    assert "--suite" in capsys.readouterr().err
+    assert main(["run", "--preset", "nope"]) == 2
