@@ -1,0 +1,753 @@
+"""Evaluation (thesis chapter 4): run LiteBot on a suite of trials and tabulate it as Table 4.2.
+
+A sweep runs every trial of a suite (:mod:`litebot.scenes`) in a fresh simulated world, once per
+*run*: a preset of :mod:`litebot.bot`, optionally with one of the eight keypoint methods of
+Table 4.2 put into its :class:`~litebot.estimate.EstimateConfig`. For each trial it records
+
+- whether the task succeeded (:func:`litebot.sim.tasks.check`, ground truth);
+- the pose error of the estimated offset (4.1.1, 4.2: ``d`` and ``theta``): the offset applied to
+  the demonstration object's true pose, ``X_est = offset @ X_WO_demo``, against the live object's
+  true pose ``X_WO_live``; with the symmetry-aware rotation error of :mod:`litebot.metrics`. The
+  demonstration object's pose comes from building the demonstrations' scenes
+  (``data/suites/demos.json``): simulator side, as evaluation may;
+- the keypoint matches ``n``, the alignment iterations, the time from live capture to aligned
+  (4.3: 6.11 s in the thesis) and the worker's memory (4.3: peak RSS).
+
+Trials run in parallel with joblib, each in its own process and its own PyBullet world; results
+do not depend on the number of processes. Each finished trial is appended to
+``DIR/partial.jsonl`` at once, so an interrupted sweep keeps what it finished and ``resume=True``
+completes it. ``results.json``, ``table.md``, ``table.csv`` and ``success.png`` are written at
+the end. ``litebot eval`` is the command-line face (:func:`add_eval_parser`, :func:`cmd_eval`).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import platform
+import resource
+import sys
+import threading
+import time
+import traceback
+from dataclasses import asdict, dataclass, field, is_dataclass, replace
+from pathlib import Path
+from typing import Callable, Dict, List, Optional, Sequence
+
+import numpy as np
+from joblib import Parallel, delayed, parallel_config
+
+from . import __version__
+from .metrics import OBJECT_SYMMETRY, pose_error
+from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
+from .sim.perturb import Perturbation
+
+#: The eight rows of Table 4.2: detector, GMS, the thesis's outlier filter (3.7).
+METHODS = {
+    "sift": dict(method="sift", use_gms=False, use_outlier_filter=False),
+    "sift+filter": dict(method="sift", use_gms=False, use_outlier_filter=True),
+    "sift+gms": dict(method="sift", use_gms=True, use_outlier_filter=False),
+    "sift+gms+filter": dict(method="sift", use_gms=True, use_outlier_filter=True),
+    "orb": dict(method="orb", use_gms=False, use_outlier_filter=False),
+    "orb+filter": dict(method="orb", use_gms=False, use_outlier_filter=True),
+    "orb+gms": dict(method="orb", use_gms=True, use_outlier_filter=False),
+    "orb+gms+filter": dict(method="orb", use_gms=True, use_outlier_filter=True),
+}
+#: How Table 4.2 names its rows.
+METHOD_LABELS = {
+    "sift": "SIFT", "sift+filter": "SIFT + filtering", "sift+gms": "SIFT + GMS",
+    "sift+gms+filter": "SIFT + GMS + filtering", "orb": "ORB", "orb+filter": "ORB + filtering",
+    "orb+gms": "ORB + GMS", "orb+gms+filter": "ORB + GMS + filtering",
+}
+BACKENDS = ("loky", "dask")
+FELL_OFF = "object fell off the table while settling"
+DEMO_SUITE = Path(__file__).resolve().parents[1] / "data" / "suites" / "demos.json"
+TRIAL_FIELDS = ("id", "task", "chosen_demo", "success", "translation_error_m", "rotation_error_deg",
+                "rotation_error_sym_deg", "matches", "iterations", "align_seconds", "total_seconds",
+                "failure")
+# fields that may differ between two identical sweeps: wall time and memory
+TIMING_FIELDS = ("align_seconds", "total_seconds")
+
+
+class EvalError(ValueError):
+    """A sweep that cannot start: unknown preset or method, an occupied output folder, ..."""
+
+
+# -- runs: a preset, perhaps with a Table 4.2 method ----------------------------------------
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One row of the table: a preset of ``litebot.bot`` and optionally a Table 4.2 method.
+
+    Attributes
+    ----------
+    preset : str
+        A key of ``litebot.bot.PRESETS``.
+    method : str or None
+        A key of :data:`METHODS`, or None to keep the preset's own keypoint method.
+    overrides : dict
+        Config fields to replace, e.g. ``{"image_size": 256}``; ``"estimate.<field>"`` reaches
+        into the :class:`~litebot.estimate.EstimateConfig`.
+    """
+
+    preset: str
+    method: Optional[str] = None
+    overrides: dict = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        return self.preset if self.method is None else f"{self.preset}/{self.method}"
+
+
+def _bot():
+    from . import bot  # imported late: it pulls in the whole pipeline
+    return bot
+
+
+def method_name(estimate) -> str:
+    """The Table 4.2 name of an EstimateConfig's keypoint method, e.g. ``"orb+gms+filter"``."""
+    return estimate.method + ("+gms" if estimate.use_gms else "") + ("+filter" if estimate.use_outlier_filter else "")
+
+
+def with_method(estimate, method: str):
+    """``estimate`` with a Table 4.2 method: detector, GMS and outlier filter replaced.
+
+    The detector's parameters that the other detector has too (``nfeatures``) are kept; the rest
+    of ``features`` is dropped, since ORB's and SIFT's parameters differ.
+    """
+    from .keypoints import DEFAULTS
+    if method not in METHODS:
+        raise EvalError(f"unknown method {method!r}; the methods of Table 4.2 are {list(METHODS)}")
+    spec = METHODS[method]
+    features = estimate.features
+    if spec["method"] != estimate.method:
+        features = {k: v for k, v in features.items() if k in DEFAULTS[spec["method"]]}
+    return replace(estimate, features=features, **spec)
+
+
+def check_runs(runs: Sequence[RunSpec]) -> None:
+    """Raise :class:`EvalError` naming the known presets or methods if any run names another."""
+    presets = _bot().PRESETS
+    for run in runs:
+        if run.preset not in presets:
+            raise EvalError(f"unknown preset {run.preset!r}; known presets are {sorted(presets)}")
+        if run.method is not None and run.method not in METHODS:
+            raise EvalError(f"unknown method {run.method!r}; the methods of Table 4.2 are {list(METHODS)}")
+    keys = [r.key for r in runs]
+    if len(set(keys)) != len(keys):
+        raise EvalError(f"a run is named twice in {keys}")
+
+
+def make_config(run: RunSpec):
+    """The ``litebot.bot.Config`` of a run."""
+    bot = _bot()
+    config = bot.preset(run.preset)
+    top = {k: v for k, v in run.overrides.items() if not k.startswith("estimate.")}
+    est = {k.split(".", 1)[1]: v for k, v in run.overrides.items() if k.startswith("estimate.")}
+    if top:
+        config = replace(config, **top)
+    estimate = config.estimate
+    if run.method is not None:
+        estimate = with_method(estimate, run.method)
+    if est:
+        estimate = replace(estimate, **est)
+    return replace(config, estimate=estimate)
+
+
+def _jsonable(value):
+    if is_dataclass(value) and not isinstance(value, type):
+        return _jsonable(asdict(value))
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def config_json(config) -> dict:
+    to_json = getattr(config, "to_json", None)
+    return _jsonable(to_json() if callable(to_json) else config)
+
+
+# -- one trial, inside a worker --------------------------------------------------------------
+
+def _rss_mib() -> float:
+    """The process's resident set now, MiB (Linux /proc; falls back to the peak elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+    except OSError:
+        return _peak_rss_mib()
+
+
+def _peak_rss_mib() -> float:
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2 ** 20 if sys.platform == "darwin" else peak / 1024  # bytes on macOS, KiB on Linux
+
+
+class _RssSampler:
+    """Peak resident set of the process while a block runs, sampled every few milliseconds."""
+
+    def __init__(self, period_s: float = 0.005):
+        self.period_s, self.peak = period_s, 0.0
+        self._stop = threading.Event()
+
+    def _loop(self):
+        while not self._stop.is_set():
+            self.peak = max(self.peak, _rss_mib())
+            self._stop.wait(self.period_s)
+
+    def __enter__(self):
+        self.baseline = self.peak = _rss_mib()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, _rss_mib())
+
+
+def _real_bot(corpus, config):
+    return _bot().LiteBot(corpus, config)
+
+
+def _load_corpus(demos: str):
+    from .demo import load_corpus
+    return load_corpus(demos)
+
+
+def _read_result(result) -> dict:
+    """The figures a trial needs from a ``litebot.bot.RunResult``.
+
+    ``matches`` is Table 4.2's ``n``: the matches that survive every filter between the
+    demonstration and the first live capture (from the demonstration's start pose, where the
+    thesis's one-pass loop measured them).
+    """
+    iterations = list(result.align.iterations) if result.align is not None else []
+    matches = 0
+    if iterations and iterations[0].estimate.matches is not None:
+        matches = len(iterations[0].estimate.matches)
+    align_s = result.timings.get("align_seconds")
+    return {"chosen_demo": result.demo or "", "offset": result.offset, "matches": matches,
+            "iterations": len(iterations),
+            "align_seconds": float("nan") if align_s is None else float(align_s),
+            "failure": None if result else f"{result.status}: {result.message}"}
+
+
+def _errors(offset, task: str, X_WO_demo, X_WO_live) -> dict:
+    err = pose_error(offset @ X_WO_demo, X_WO_live, OBJECT_SYMMETRY.get(task, "none"))
+    return {"translation_error_m": err.translation_m, "rotation_error_deg": err.rotation_deg,
+            "rotation_error_sym_deg": err.symmetric_rotation_deg}
+
+
+def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.ndarray],
+              perturbation: Perturbation = Perturbation(),
+              bot_factory: Optional[Callable] = None) -> dict:
+    """Run one trial in a fresh world in this process and return its record.
+
+    Never raises for the trial's own sake: a crash is a failure whose message names the error.
+
+    Returns
+    -------
+    dict
+        ``{"trial": {...the fields of results.json...}, "peak_rss_mib": float,
+        "rss_increase_mib": float, "excluded": bool, "traceback": str or None}``.
+    """
+    from .sim import World
+    from .sim.perturb import PerturbedRobot
+    from .sim.tasks import check
+
+    t0 = time.perf_counter()
+    record = {k: None for k in TRIAL_FIELDS}
+    record.update(id=trial.id, task=trial.task, chosen_demo="", success=False, matches=0,
+                  iterations=0, align_seconds=float("nan"))
+    out = {"trial": record, "excluded": False, "traceback": None}
+    config = make_config(run)
+    corpus = _load_corpus(demos)
+    factory = bot_factory or _real_bot
+    world = None
+    with _RssSampler() as rss:
+        try:
+            world = World.from_trial(trial, image_size=getattr(config, "image_size", 512),
+                                     renderer=getattr(config, "renderer", "auto"),
+                                     light_direction=perturbation.light)
+            if not world.settle_report.get(trial.task, {}).get("on_table", True):
+                record["failure"] = FELL_OFF
+                out["excluded"] = True
+            else:
+                X_WO_live = world.object_pose(trial.task)
+                robot = PerturbedRobot(world, perturbation, trial.id) if perturbation.touches_camera else world
+                try:
+                    result = factory(corpus, config).run(robot)
+                    got = _read_result(result)
+                except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
+                    got = {"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
+                           "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}"}
+                    out["traceback"] = traceback.format_exc()
+                chosen_task = next((d.task for d in corpus if d.name == got["chosen_demo"]), trial.task)
+                offset = got["offset"] if got["offset"] is not None else np.eye(4)
+                record.update({k: got[k] for k in ("chosen_demo", "matches", "iterations", "align_seconds")})
+                record.update(_errors(offset, trial.task, demo_poses[chosen_task], X_WO_live))
+                if out["traceback"] is None:
+                    outcome = check(world, trial.task)
+                    record["success"] = bool(outcome)
+                    record["failure"] = None if outcome else (outcome.message if not got["failure"]
+                                                              else f"{got['failure']}; {outcome.message}")
+                else:
+                    record["failure"] = got["failure"]
+        except Exception as e:
+            record["failure"] = f"{type(e).__name__}: {e}"
+            out["traceback"] = traceback.format_exc()
+        finally:
+            if world is not None:
+                world.close()
+    record["total_seconds"] = time.perf_counter() - t0
+    out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline))
+    return _jsonable(out)
+
+
+def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES) -> Dict[str, np.ndarray]:
+    """True pose X_WO of each demonstration's object, from building its scene once."""
+    from .sim import World
+    suite = load_suite(demo_suite)
+    poses = {}
+    for trial in suite:
+        if trial.task in tasks and trial.task not in poses:
+            with World.from_trial(trial, image_size=16, renderer="tiny") as world:
+                poses[trial.task] = world.object_pose(trial.task)
+    return poses
+
+
+# -- a sweep -------------------------------------------------------------------------------
+
+def _summary(records: List[dict], extras: List[dict]) -> dict:
+    counted = [r for r, x in zip(records, extras) if not x["excluded"]]
+    successes = sum(r["success"] for r in counted)
+    per_task = {}
+    for task in OBJECT_NAMES:
+        rows = [r for r in counted if r["task"] == task]
+        if not rows:
+            continue
+        per_task[task] = {
+            "success_rate": sum(r["success"] for r in rows) / len(rows),
+            "translation_error_m": _mean([r["translation_error_m"] for r in rows]),
+            "rotation_error_deg": _mean([r["rotation_error_deg"] for r in rows]),
+            "rotation_error_sym_deg": _mean([r["rotation_error_sym_deg"] for r in rows]),
+            "matches": _mean([r["matches"] for r in rows]),
+            "trials": len(rows),
+        }
+    align = [r["align_seconds"] for r in counted if _finite(r["align_seconds"])]
+    return {
+        "success_rate": successes / len(counted) if counted else float("nan"),
+        "successes": successes,
+        "trials": len(counted),
+        "excluded": len(records) - len(counted),
+        "crashed": sum(x["traceback"] is not None for x in extras),
+        "per_task": per_task,
+        "align_seconds_median": float(np.median(align)) if align else float("nan"),
+        "align_seconds_mean": float(np.mean(align)) if align else float("nan"),
+        "peak_rss_mib": max((x["peak_rss_mib"] for x in extras), default=float("nan")),
+        "run_rss_increase_mib": max((x["rss_increase_mib"] for x in extras), default=float("nan")),
+    }
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def _mean(values) -> float:
+    values = [v for v in values if _finite(v)]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def machine_info(jobs: int, backend: str) -> dict:
+    import joblib
+    import pybullet
+    return {"platform": platform.platform(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
+            "numpy": np.__version__, "joblib": joblib.__version__,
+            "pybullet_api": getattr(pybullet, "getAPIVersion", lambda: None)(),
+            "jobs": jobs, "backend": backend}
+
+
+def _dask_client(scheduler: Optional[str]):
+    try:
+        import distributed  # noqa: F401  (registers joblib's "dask" backend)
+    except ImportError:
+        raise EvalError("--backend dask needs Dask's distributed scheduler, which is not installed: "
+                        "pip install dask distributed") from None
+    return distributed.Client(scheduler) if scheduler else distributed.Client()
+
+
+def _parallel_context(backend: str, jobs: int, scheduler: Optional[str]):
+    if backend not in BACKENDS:
+        raise EvalError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    if backend == "dask":
+        client = _dask_client(scheduler)
+        return client, parallel_config(backend="dask", n_jobs=jobs)
+    return None, parallel_config(backend="loky", n_jobs=jobs)
+
+
+def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit) -> dict:
+    return {"suite": suite.name, "suite_file": str(suite_path), "runs": [r.key for r in runs],
+            "overrides": [_jsonable(r.overrides) for r in runs], "perturbation": perturbation.to_json(),
+            "trials": [t.id for t in suite.trials[:limit]]}
+
+
+def _prepare_out(out: Path, header: dict, resume: bool, force: bool) -> Dict[str, dict]:
+    """Check the output folder; return the finished records to keep (``resume``)."""
+    if resume and force:
+        raise EvalError("choose --resume or --force, not both")
+    partial, sweep = out / "partial.jsonl", out / "sweep.json"
+    occupied = any((out / f).exists() for f in ("results.json", "partial.jsonl"))
+    if occupied and not (resume or force):
+        raise EvalError(f"{out} already holds results; pass --resume to complete that sweep or "
+                        "--force to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    done: Dict[str, dict] = {}
+    if force:
+        for f in ("results.json", "partial.jsonl", "sweep.json", "table.md", "table.csv", "success.png"):
+            (out / f).unlink(missing_ok=True)
+    elif resume and partial.exists():
+        old = json.loads(sweep.read_text()) if sweep.exists() else None
+        if old is not None and old != header:
+            raise EvalError(f"{out} holds another sweep ({old['suite']}, runs {old['runs']}); "
+                            "--resume completes the same sweep only: use another --out or --force")
+        for line in partial.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by the interruption
+            done[f"{rec['run']}|{rec['trial']['id']}"] = rec
+    sweep.write_text(json.dumps(header, indent=1))
+    return done
+
+
+def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: Sequence[str] = (),
+              jobs: int = 1, backend: str = "loky", scheduler: Optional[str] = None,
+              resume: bool = False, force: bool = False, demos="data/demos",
+              limit: Optional[int] = None, perturbation: Perturbation = Perturbation(),
+              overrides: Optional[dict] = None, bot_factory: Optional[Callable] = None,
+              demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True) -> dict:
+    """Run a suite for each preset (times each method) and write the results to ``out``.
+
+    Parameters
+    ----------
+    suite_path : str or Path
+        A suite file; a malformed trial raises :class:`~litebot.scenes.SceneError` naming it
+        before anything runs.
+    out : str or Path
+        Output folder. One that holds results is refused unless ``resume`` or ``force``.
+    presets : sequence of str
+        Keys of ``litebot.bot.PRESETS``; several compare on the same trials.
+    methods : sequence of str
+        Keys of :data:`METHODS`, each applied on top of each preset; empty keeps the presets'.
+    jobs : int
+        Worker processes (joblib ``n_jobs``; -1 all cores).
+    backend : {"loky", "dask"}
+        joblib's backend; ``"dask"`` runs on a ``distributed.Client(scheduler)``.
+    resume, force : bool
+        Complete the sweep in ``out`` / overwrite it.
+    demos : str or Path
+        The demonstration corpus (``litebot.demo.load_corpus``); workers must see it.
+    limit : int, optional
+        Run only the first ``limit`` trials.
+    perturbation : Perturbation
+        Sim-to-real knobs (:mod:`litebot.sim.perturb`).
+    overrides : dict, optional
+        Config fields for every run (see :class:`RunSpec`), e.g. ``{"replay_steps": 50}``.
+        ``image_size`` and ``renderer`` default to the corpus's: live images are taken with the
+        camera the demonstrations were recorded with (the ``thesis`` preset's 1024 px
+        TinyRenderer would otherwise refuse a 512 px EGL corpus).
+    bot_factory : callable, optional
+        ``bot_factory(corpus, config)`` returns an object with ``run(robot)``; defaults to
+        ``litebot.bot.LiteBot``. It must be picklable for workers.
+    demo_poses : dict of str -> ndarray of shape (4, 4), optional
+        :func:`demo_object_poses`, when already computed.
+
+    Returns
+    -------
+    dict
+        What ``results.json`` holds.
+    """
+    suite = load_suite(suite_path)
+    overrides = dict(overrides or {})
+    # the live camera is the one the demonstrations were recorded with, unless told otherwise
+    corpus = _load_corpus(str(demos))
+    first = next(iter(corpus))
+    overrides.setdefault("image_size", int(first.meta.image_size[0]))
+    overrides.setdefault("renderer", first.meta.renderer)
+    runs = [RunSpec(p, m, overrides) for p in presets for m in (list(methods) or [None])]
+    check_runs(runs)
+    for run in runs:
+        make_config(run)  # a bad override fails here, before anything runs
+    if limit is not None and limit < 1:
+        raise EvalError(f"limit must be >= 1, got {limit}")
+    trials = suite.trials[:limit]
+    out = Path(out)
+    header = _sweep_header(suite, suite_path, runs, perturbation, limit)
+    done = _prepare_out(out, header, resume, force)
+    client, context = _parallel_context(backend, jobs, scheduler)
+    todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
+    demos = str(demos)
+    try:
+        if todo:
+            poses = demo_poses if demo_poses is not None else demo_object_poses()
+            _run_todo(todo, out / "partial.jsonl", done, demos, poses, perturbation, bot_factory,
+                      context, progress)
+    finally:
+        if client is not None:
+            client.close()
+    results = assemble(suite.name, runs, trials, done, machine_info(jobs, backend), perturbation)
+    write_outputs(results, out)
+    return results
+
+
+def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_factory, context,
+              progress) -> None:
+    from tqdm.auto import tqdm
+    with context, partial.open("a") as sink:
+        parallel = Parallel(return_as="generator_unordered")
+        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory)
+                 for run, trial in todo)
+        bar = tqdm(total=len(todo), desc="litebot eval", unit="trial", disable=not progress)
+        try:
+            for rec in parallel(tasks):
+                done[f"{rec['run']}|{rec['trial']['id']}"] = rec
+                sink.write(json.dumps(rec) + "\n")
+                sink.flush()  # an interruption keeps every finished trial
+                bar.set_postfix_str(f"{rec['run']} {rec['trial']['id']}: "
+                                    f"{'ok' if rec['trial']['success'] else 'failed'}")
+                bar.update()
+        finally:
+            bar.close()
+
+
+def _run_keyed(run, trial, demos, poses, perturbation, bot_factory) -> dict:
+    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory)
+    rec["run"] = run.key
+    return rec
+
+
+def assemble(suite_name: str, runs, trials, done: dict, machine: dict, perturbation) -> dict:
+    """``results.json`` from the finished records, runs and trials in the suite's order."""
+    out_runs = []
+    for run in runs:
+        recs = [done[f"{run.key}|{t.id}"] for t in trials if f"{run.key}|{t.id}" in done]
+        config = make_config(run)
+        records = [{k: r["trial"][k] for k in TRIAL_FIELDS} for r in recs]
+        out_runs.append({"preset": run.preset, "method": run.method or method_name(config.estimate),
+                         "config": config_json(config), "trials": records,
+                         "summary": _summary(records, recs)})
+    return {"suite": suite_name, "runs": out_runs, "machine": {**machine, "perturbation": perturbation.to_json()},
+            "litebot_version": __version__}
+
+
+# -- outputs ---------------------------------------------------------------------------------
+
+def run_label(run: dict, runs: List[dict]) -> str:
+    """A row's name: Table 4.2's method name, with the preset when several presets are compared."""
+    label = METHOD_LABELS.get(run["method"], run["method"])
+    presets = {r["preset"] for r in runs}
+    methods = [r["method"] for r in runs]
+    if len(presets) > 1 or len(set(methods)) < len(methods):
+        label = f"{run['preset']}: {label}"
+    return label
+
+
+def _fmt(x, spec: str, unit: str = "") -> str:
+    return "-" if not _finite(x) else f"{x:{spec}}{unit}"
+
+
+def cell(stats: Optional[dict]) -> str:
+    """One Table 4.2 cell: ``d=0.0051m θ=25.8° n=95.4 s=80%``."""
+    if not stats:
+        return "-"
+    return (f"d={_fmt(stats['translation_error_m'], '.4f', 'm')} θ={_fmt(stats['rotation_error_deg'], '.1f', '°')} "
+            f"n={_fmt(stats['matches'], '.1f')} s={_fmt(100 * stats['success_rate'], '.0f', '%')}")
+
+
+def caption(results: dict) -> str:
+    """The table's caption: success, memory and time per run, against the thesis's 4.3."""
+    parts = []
+    for run in results["runs"]:
+        s = run["summary"]
+        parts.append(f"{run_label(run, results['runs'])}: {s['successes']}/{s['trials']} "
+                     f"({_fmt(100 * s['success_rate'], '.1f', '%')}), peak RSS {_fmt(s['peak_rss_mib'], '.0f')} MiB "
+                     f"(run's own +{_fmt(s['run_rss_increase_mib'], '.0f')} MiB), live capture to aligned "
+                     f"median {_fmt(s['align_seconds_median'], '.2f')} s"
+                     + (f", {s['excluded']} excluded (fell off the table)" if s["excluded"] else ""))
+    return (f"Suite {results['suite']!r}, litebot {results['litebot_version']}. " + "; ".join(parts)
+            + ". Thesis 4.3: peak 6.58 GiB with the ViT, 874 MiB without it; 6.11 s mean from live "
+            "image to aligned.")
+
+
+def table_rows(results: dict):
+    tasks = [t for t in OBJECT_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
+    return tasks, [(run_label(r, results["runs"]), [r["summary"]["per_task"].get(t) for t in tasks])
+                   for r in results["runs"]]
+
+
+def table_markdown(results: dict) -> str:
+    """Table 4.2's layout: one row per run, one column per object, each cell d, θ, n, s."""
+    tasks, rows = table_rows(results)
+    lines = ["| | " + " | ".join(t.capitalize() for t in tasks) + " |",
+             "|---|" + "---|" * len(tasks)]
+    lines += ["| " + label + " | " + " | ".join(cell(c) for c in cells) + " |" for label, cells in rows]
+    return "\n".join(lines) + "\n\n" + caption(results) + "\n"
+
+
+def table_csv(results: dict) -> str:
+    tasks, rows = table_rows(results)
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(["method", "object", "translation_error_m", "rotation_error_deg",
+                     "rotation_error_sym_deg", "matches", "success_rate", "trials"])
+    for label, cells in rows:
+        for task, c in zip(tasks, cells):
+            if c:
+                writer.writerow([label, task, c["translation_error_m"], c["rotation_error_deg"],
+                                 c["rotation_error_sym_deg"], c["matches"], c["success_rate"], c["trials"]])
+    return buf.getvalue()
+
+
+def write_outputs(results: dict, out) -> None:
+    """Write results.json, table.md, table.csv and success.png into ``out`` (each atomically)."""
+    out = Path(out)
+    _atomic_write(out / "results.json", json.dumps(results, indent=1, allow_nan=True))
+    _atomic_write(out / "table.md", table_markdown(results))
+    _atomic_write(out / "table.csv", table_csv(results))
+    from .viz.evaluate import success_figure
+    fig = success_figure(results)
+    tmp = out / "success.png.tmp"
+    fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    os.replace(tmp, out / "success.png")
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def load_results(out) -> dict:
+    """Read ``results.json`` from a folder (or the file itself)."""
+    path = Path(out)
+    return json.loads((path / "results.json" if path.is_dir() else path).read_text())
+
+
+def comparable(results: dict) -> list:
+    """The trials of every run without wall times: equal for two sweeps of the same suite."""
+    return [[{k: v for k, v in t.items() if k not in TIMING_FIELDS} for t in run["trials"]]
+            for run in results["runs"]]
+
+
+# -- command line ----------------------------------------------------------------------------
+
+def _light(text: str):
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        import argparse
+        raise argparse.ArgumentTypeError(f"--light takes x,y,z (a direction to the light), got {text!r}")
+    return values
+
+
+def _jitter(text: str):
+    try:
+        mm, deg = (float(x) for x in text.split(","))
+    except ValueError:
+        import argparse
+        raise argparse.ArgumentTypeError(f"--mount-jitter takes MM,DEG (e.g. 3,0.3), got {text!r}") from None
+    return mm, deg
+
+
+def _override(text: str):
+    import argparse
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def add_eval_parser(subparsers):
+    """Add ``litebot eval`` to a ``litebot`` argparse subparsers object; returns its parser."""
+    p = subparsers.add_parser("eval", help="run LiteBot over a suite of trials and write Table 4.2",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--suite", required=True, help="suite JSON file (e.g. data/suites/thesis.json)")
+    p.add_argument("--preset", action="append", default=None,
+                   help="a preset of litebot.bot (default: default); repeat to compare presets")
+    p.add_argument("--methods", nargs="+", default=[], metavar="METHOD",
+                   help=f"Table 4.2 rows on top of each preset: {', '.join(METHODS)}")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; -1: all cores)")
+    p.add_argument("--backend", default="loky", choices=BACKENDS, help="joblib backend (default loky)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address for --backend dask")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--resume", action="store_true", help="complete the interrupted sweep in --out")
+    group.add_argument("--force", action="store_true", help="overwrite the results in --out")
+    p.add_argument("--demos", default="data/demos", help="demonstration corpus (default data/demos)")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N trials")
+    p.add_argument("--rgb-noise", type=float, default=0.0, metavar="SIGMA", help="RGB noise, grey levels")
+    p.add_argument("--depth-noise", type=float, default=0.0, metavar="SIGMA_M", help="depth noise, metres")
+    p.add_argument("--light", type=_light, default=None, metavar="X,Y,Z", help="direction to the light")
+    p.add_argument("--mount-jitter", type=_jitter, default=(0.0, 0.0), metavar="MM,DEG",
+                   help="camera mounting error: millimetres, degrees")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and jitter (default 0)")
+    p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a Config field for every run (estimate.<field> for EstimateConfig)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_eval)
+    return p
+
+
+def cmd_eval(args) -> int:
+    """Run ``litebot eval``; prints the table and where the files went."""
+    perturbation = Perturbation(rgb_noise=args.rgb_noise, depth_noise=args.depth_noise, light=args.light,
+                                mount_mm=args.mount_jitter[0], mount_deg=args.mount_jitter[1], seed=args.seed)
+    try:
+        results = run_sweep(args.suite, args.out, presets=args.preset or ["default"], methods=args.methods,
+                            jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
+                            resume=args.resume, force=args.force, demos=args.demos, limit=args.limit,
+                            perturbation=perturbation, overrides=dict(args.set))
+    except KeyboardInterrupt:
+        partial = Path(args.out) / "partial.jsonl"
+        n = len(partial.read_text().splitlines()) if partial.exists() else 0
+        print(f"\nlitebot eval: interrupted; {n} finished trial(s) kept in {partial}; "
+              "run the same command with --resume to complete the sweep", file=sys.stderr)
+        return 130
+    print(table_markdown(results))
+    print(f"wrote {', '.join(str(Path(args.out) / f) for f in ('results.json', 'table.md', 'table.csv', 'success.png'))}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """``python -m litebot.evaluate ...``: the same as ``litebot eval ...``."""
+    import argparse
+    parser = argparse.ArgumentParser(prog="litebot")
+    add_eval_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["eval", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except (ValueError, RuntimeError) as e:
+        print(f"litebot eval: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

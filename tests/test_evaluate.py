@@ -1,0 +1,240 @@
+"""The evaluation machinery on two-trial slices: results.json's shape, tables, determinism across
+worker counts, crashes, interruption and resume, refusals, bad inputs, fell-off trials, the
+joblib backend and the sim-to-real perturbations."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+
+from litebot import evaluate
+from litebot.evaluate import EvalError, run_sweep
+from litebot.scenes import SceneError, load_suite
+from litebot.sim.perturb import Perturbation, PerturbedRobot
+
+SUITE = "data/suites/thesis.json"
+SUMMARY_KEYS = {"success_rate", "successes", "trials", "per_task", "align_seconds_median", "peak_rss_mib"}
+PER_TASK_KEYS = {"success_rate", "translation_error_m", "rotation_error_deg", "matches"}
+
+
+@pytest.fixture(scope="module")
+def poses():
+    return evaluate.demo_object_poses()
+
+
+@pytest.fixture(scope="module")
+def real_sweep(tmp_path_factory, poses):
+    """The default preset on lego-1 and lego-2 with one worker (the real LiteBot)."""
+    out = tmp_path_factory.mktemp("eval") / "jobs1"
+    return out, run_sweep(SUITE, out, limit=2, jobs=1, demo_poses=poses, progress=False)
+
+
+class _Result:
+    """What the evaluation reads of a RunResult, for the fast fakes below."""
+
+    align, demo, status, message = None, None, "align_failed", "fake: did nothing"
+    offset = None
+    timings = {}
+
+    def __bool__(self):
+        return False
+
+
+class StandStill:
+    """A fake bot that does not move (the thesis's 'no matches' case, 4.2)."""
+
+    def __init__(self, corpus, config):
+        pass
+
+    def run(self, robot):
+        return _Result()
+
+
+class CrashOnLego1(StandStill):
+    def run(self, robot):
+        if robot.trial.id == "lego-1":
+            raise RuntimeError("a planted crash")
+        return _Result()
+
+
+class InterruptOnLego2(StandStill):
+    def run(self, robot):
+        if robot.trial.id == "lego-2":
+            raise KeyboardInterrupt
+        return _Result()
+
+
+def _write_suite(path, trials):
+    path.write_text(json.dumps({"name": "slice", "trials": trials}))
+    return path
+
+
+def test_results_shape_and_files(real_sweep):
+    out, results = real_sweep
+    on_disk = json.loads((out / "results.json").read_text())
+    assert on_disk == json.loads(json.dumps(results))
+    assert set(on_disk) == {"suite", "runs", "machine", "litebot_version"}
+    assert on_disk["suite"] == "thesis"
+    (run,) = on_disk["runs"]
+    assert set(run) == {"preset", "method", "config", "trials", "summary"}
+    assert run["preset"] == "default" and run["method"] == "orb+gms"
+    assert [t["id"] for t in run["trials"]] == ["lego-1", "lego-2"]
+    for t in run["trials"]:
+        assert tuple(t) == evaluate.TRIAL_FIELDS
+        assert isinstance(t["success"], bool) and isinstance(t["matches"], int)
+        assert t["chosen_demo"] == "lego"
+        assert t["translation_error_m"] >= 0 and t["align_seconds"] > 0
+        assert (t["failure"] is None) == t["success"]
+    s = run["summary"]
+    assert SUMMARY_KEYS <= set(s) and set(s["per_task"]) == {"lego"}
+    assert PER_TASK_KEYS <= set(s["per_task"]["lego"])
+    assert s["trials"] == 2 and s["successes"] == sum(t["success"] for t in run["trials"])
+    assert 100 < s["peak_rss_mib"] < 4096 and s["run_rss_increase_mib"] > 0
+    for f in ("table.md", "table.csv", "success.png"):
+        assert (out / f).stat().st_size > 0
+    table = (out / "table.md").read_text()
+    assert "| ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
+    assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_two_workers_give_the_same_results(real_sweep, tmp_path, poses):
+    _, one = real_sweep
+    two = run_sweep(SUITE, tmp_path / "jobs2", limit=2, jobs=2, demo_poses=poses, progress=False)
+    assert evaluate.comparable(one) == evaluate.comparable(two)
+
+
+def test_resume_completes_a_partial_sweep(real_sweep, tmp_path, poses):
+    out, full = real_sweep
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    (part / "results.json").unlink()
+    first = (part / "partial.jsonl").read_text().splitlines()[0]
+    (part / "partial.jsonl").write_text(first + "\n")
+    with pytest.raises(EvalError, match="--resume"):
+        run_sweep(SUITE, part, limit=2, demo_poses=poses, progress=False)
+    resumed = run_sweep(SUITE, part, limit=2, resume=True, demo_poses=poses, progress=False)
+    assert evaluate.comparable(resumed) == evaluate.comparable(full)
+    assert len((part / "partial.jsonl").read_text().splitlines()) == 2
+
+
+def test_interrupted_sweep_keeps_finished_trials_and_resumes(tmp_path, poses):
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(SUITE, out, limit=2, bot_factory=InterruptOnLego2, demo_poses=poses, progress=False)
+    lines = (out / "partial.jsonl").read_text().splitlines()
+    assert [json.loads(x)["trial"]["id"] for x in lines] == ["lego-1"]
+    results = run_sweep(SUITE, out, limit=2, resume=True, bot_factory=StandStill, demo_poses=poses,
+                        progress=False)
+    assert [t["id"] for t in results["runs"][0]["trials"]] == ["lego-1", "lego-2"]
+
+
+def test_crash_is_a_failure_and_the_sweep_goes_on(tmp_path, poses):
+    results = run_sweep(SUITE, tmp_path / "crash", limit=2, bot_factory=CrashOnLego1,
+                        demo_poses=poses, progress=False)
+    crashed, other = results["runs"][0]["trials"]
+    assert not crashed["success"] and "RuntimeError: a planted crash" in crashed["failure"]
+    # the thesis's rule (4.2): a robot that could not go on did not move; the error is the motion
+    assert crashed["translation_error_m"] == pytest.approx(np.hypot(0.1, 0.05), abs=0.01)
+    assert other["failure"].startswith("align_failed")
+    assert results["runs"][0]["summary"]["crashed"] == 1
+
+
+def test_output_folder_is_refused_then_forced(tmp_path, poses):
+    out = tmp_path / "busy"
+    run_sweep(SUITE, out, limit=1, bot_factory=StandStill, demo_poses=poses, progress=False)
+    with pytest.raises(EvalError, match="already holds results"):
+        run_sweep(SUITE, out, limit=1, bot_factory=StandStill, demo_poses=poses, progress=False)
+    run_sweep(SUITE, out, limit=1, force=True, bot_factory=StandStill, demo_poses=poses, progress=False)
+    assert len((out / "partial.jsonl").read_text().splitlines()) == 1
+
+
+def test_bad_inputs_fail_before_anything_runs(tmp_path):
+    bad = _write_suite(tmp_path / "bad.json", [
+        {"id": "ok-1", "task": "mug", "objects": [{"name": "mug", "position": [0.5, 0, 0.45]}]},
+        {"id": "broken-2", "task": "mug", "objects": [{"name": "mug", "position": [0.5, 0.45]}]}])
+    with pytest.raises(SceneError, match=r"broken-2.*position"):
+        run_sweep(bad, tmp_path / "a", progress=False)
+    with pytest.raises(EvalError, match=r"unknown preset 'fast'.*default.*thesis"):
+        run_sweep(SUITE, tmp_path / "b", presets=["fast"], progress=False)
+    with pytest.raises(EvalError, match=r"unknown method 'surf'.*orb\+gms\+filter"):
+        run_sweep(SUITE, tmp_path / "c", methods=["surf"], progress=False)
+    assert not any((tmp_path / d).exists() for d in "abc")
+    assert evaluate.main(["--suite", SUITE, "--preset", "fast", "--out", str(tmp_path / "d")]) == 2
+
+
+def test_methods_modify_the_preset(tmp_path):
+    config = evaluate.make_config(evaluate.RunSpec("thesis", "sift+filter"))
+    assert (config.estimate.method, config.estimate.use_gms, config.estimate.use_outlier_filter) == ("sift", False, True)
+    assert set(config.estimate.features) <= {"nfeatures"}  # ORB's FAST threshold dropped
+    assert evaluate.method_name(evaluate.make_config(evaluate.RunSpec("thesis")).estimate) == "orb+gms+filter"
+
+
+def test_fell_off_the_table_is_reported_not_counted(tmp_path, poses):
+    suite = _write_suite(tmp_path / "edge.json", [
+        {"id": "ball-off", "task": "ball", "objects": [{"name": "ball", "position": [0.6, 0.9, 0.45]}]},
+        {"id": "ball-on", "task": "ball", "objects": [{"name": "ball", "position": [0.6, 0.0, 0.45]}]}])
+    results = run_sweep(suite, tmp_path / "out", bot_factory=StandStill, demo_poses=poses, progress=False)
+    off, on = results["runs"][0]["trials"]
+    assert off["failure"] == evaluate.FELL_OFF and not off["success"]
+    s = results["runs"][0]["summary"]
+    assert s["excluded"] == 1 and s["trials"] == 1 and s["per_task"]["ball"]["success_rate"] == 0.0
+
+
+def test_backend_is_passed_to_joblib(tmp_path, poses, monkeypatch):
+    seen = []
+    real = evaluate.parallel_config
+
+    @contextmanager
+    def recording(**kw):
+        seen.append(kw)
+        with real(backend="loky", n_jobs=1):
+            yield
+
+    closed = []
+
+    class FakeClient:
+        def close(self):
+            closed.append(True)
+
+    monkeypatch.setattr(evaluate, "parallel_config", recording)
+    monkeypatch.setattr(evaluate, "_dask_client", lambda address: seen.append(address) or FakeClient())
+    run_sweep(SUITE, tmp_path / "dask", limit=1, backend="dask", scheduler="tcp://10.0.0.1:8786",
+              jobs=4, bot_factory=StandStill, demo_poses=poses, progress=False)
+    assert seen == ["tcp://10.0.0.1:8786", {"backend": "dask", "n_jobs": 4}] and closed == [True]
+
+
+def test_dask_missing_says_what_to_install(tmp_path, monkeypatch):
+    import builtins
+    real_import = builtins.__import__
+
+    def no_dask(name, *args, **kw):
+        if name.split(".")[0] in ("distributed", "dask"):
+            raise ImportError(f"No module named {name!r}")
+        return real_import(name, *args, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_dask)
+    with pytest.raises(EvalError, match="pip install dask distributed"):
+        evaluate._parallel_context("dask", 2, "tcp://localhost:8786")
+
+
+def test_perturbed_robot_is_seeded_and_reports_the_nominal_pose():
+    from litebot.sim import World
+    trial = load_suite(SUITE)["lego-1"]
+    knobs = Perturbation(rgb_noise=4.0, depth_noise=0.002, mount_mm=3.0, mount_deg=0.3, seed=1)
+    with World.from_trial(trial, image_size=96, renderer="tiny") as world:
+        plain = world.capture()
+        a = PerturbedRobot(world, knobs, "lego-1").capture()
+        b = PerturbedRobot(world, knobs, "lego-1").capture()
+        c = PerturbedRobot(world, knobs, "lego-2").capture()
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+    assert not np.array_equal(a.rgb, c.rgb)
+    np.testing.assert_allclose(a.X_WC, plain.X_WC)
+    np.testing.assert_allclose(a.view, plain.view)
+    assert not np.array_equal(a.rgb, plain.rgb)
+    X = PerturbedRobot(world, knobs, "lego-1").X_CC
+    assert np.linalg.norm(X[:3, 3]) == pytest.approx(0.003)
+    assert np.degrees(np.arccos((np.trace(X[:3, :3]) - 1) / 2)) == pytest.approx(0.3)
