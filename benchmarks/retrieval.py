@@ -38,6 +38,7 @@ def rss_mb() -> float:
 
 def _capture(demos_dir):
     from litebot.demo import load_corpus
+    from litebot.viz.retrieval import capture_live_views, live_cases
 
     return capture_live_views(load_corpus(demos_dir), live_cases(variants=False))
 
