@@ -1,0 +1,86 @@
+"""A panel that re-runs LiteBot with the thresholds set by its controls (notebook 09).
+
+The panel takes a plain callback ``run(config) -> RunResult`` (for example one that builds a
+fresh simulated world, runs :class:`litebot.bot.LiteBot` and returns its result), so what it
+shows can be computed without a browser: set the controls, call ``panel.rerun()``, read
+``panel.state``. ipywidgets is imported inside :func:`run_panel`; nothing is displayed.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from litebot.bot import Config
+
+
+def _summary(result) -> str:
+    a = result.align
+    lines = [f"<b>{result.status}</b>: {result.message}"]
+    if a is not None:
+        errs = ", ".join(f"{e:.2f}" for e in a.errors_mm)
+        lines.append(f"iterations: {len(a.iterations)}; errors (mm): {errs}; "
+                     f"align {a.align_seconds:.2f} s")
+    return "<br>".join(lines)
+
+
+def run_panel(run: Callable[[Config], object], config: Config = Config()):
+    """Controls for the alignment threshold, iteration cap, step clip, loop and transfer method,
+    and a button that re-runs ``run(config)`` with them.
+
+    Returns
+    -------
+    ipywidgets.VBox
+        With ``.controls`` (dict of widgets), ``.state`` (dict: ``config``, ``result``,
+        ``figure_png``) and ``.rerun()``.
+    """
+    import ipywidgets as w
+
+    from litebot.viz import figure_png
+    from litebot.viz.run import error_curve_figure
+
+    a = config.align
+    controls = {
+        "threshold_mm": w.FloatLogSlider(value=a.threshold_mm, base=10, min=-1, max=2.5, step=0.1,
+                                         description="threshold (mm)"),
+        "max_iterations": w.IntSlider(value=a.max_iterations, min=1, max=12, description="max iterations"),
+        "max_step_m": w.FloatSlider(value=a.max_step_m, min=0.02, max=0.4, step=0.01,
+                                    description="max step (m)"),
+        "max_step_deg": w.FloatSlider(value=a.max_step_deg, min=5, max=180, step=5,
+                                      description="max step (deg)"),
+        "loop": w.Dropdown(options=["closed", "thesis"], value=a.loop, description="loop"),
+        "transfer": w.Dropdown(options=["rigid", "paper"], value=config.transfer, description="transfer"),
+    }
+    for c in controls.values():
+        c.style.description_width = "initial"
+        if hasattr(c, "continuous_update"):
+            c.continuous_update = False
+    button = w.Button(description="run again", button_style="primary")
+    summary = w.HTML()
+    image = w.Image(format="png")
+    state = {"config": config, "result": None, "figure_png": b""}
+
+    def current_config() -> Config:
+        v = {k: c.value for k, c in controls.items()}
+        align = config.align.__class__(**{**config.align.__dict__, "threshold_mm": v["threshold_mm"],
+                                          "max_iterations": v["max_iterations"],
+                                          "max_step_m": v["max_step_m"],
+                                          "max_step_deg": v["max_step_deg"], "loop": v["loop"]})
+        return config.replace(align=align, transfer=v["transfer"])
+
+    def rerun(_=None):
+        cfg = current_config()
+        result = run(cfg)
+        state.update(config=cfg, result=result)
+        summary.value = _summary(result)
+        if result.align is not None:
+            fig = error_curve_figure(result.align, cfg.align.threshold_mm)
+            state["figure_png"] = image.value = figure_png(fig, dpi=72)
+            import matplotlib.pyplot as plt
+            plt.close(fig)
+        return result
+
+    button.on_click(rerun)
+    box = w.VBox([w.HBox(list(controls.values())[:3]), w.HBox(list(controls.values())[3:] + [button]),
+                  summary, image])
+    box.controls, box.state, box.rerun = controls, state, rerun
+    return box
