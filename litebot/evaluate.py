@@ -287,7 +287,11 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
                 X_WO_live = world.object_pose(trial.task)
                 robot = PerturbedRobot(world, perturbation, trial.id) if perturbation.touches_camera else world
                 try:
-                    result = factory(corpus, config).run(robot)
+                    # the thesis's own memory test (4.3) named the right demonstration by hand
+                    named = (next((d.name for d in corpus if d.task == trial.task), None)
+                             if config.retrieval == "fixed" and not config.fixed_demo else None)
+                    bot = factory(corpus, config)
+                    result = bot.run(robot, demo=named) if named else bot.run(robot)
                     got = _read_result(result)
                 except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
                     got = {"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
