@@ -17,6 +17,7 @@ _PANELS = {
     "matching_panel": "matching",
     "filter_panel": "matching",
     "noise_panel": "vision",
+    "run_panel": "run",
 }
 
 __all__ = sorted(_PANELS)
