@@ -64,10 +64,13 @@ class UnreachableError(RuntimeError):
             "Move the target closer to the robot base (reach is about 0.85 m) or above the table.")
 
 
-def _load_panda(client: int) -> int:
+def _load_panda(client: int, shapes: bool = True) -> int:
     p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
-    return p.loadURDF("franka_panda/panda.urdf", [0, 0, 0], useFixedBase=True,
-                      flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+    flags = p.URDF_USE_INERTIA_FROM_FILE
+    if not shapes:  # kinematics only: the meshes would cost ~70 MiB and are never looked at
+        flags |= p.URDF_IGNORE_VISUAL_SHAPES | p.URDF_IGNORE_COLLISION_SHAPES
+    return p.loadURDF("franka_panda/panda.urdf", [0, 0, 0], useFixedBase=True, flags=flags,
+                      physicsClientId=client)
 
 
 def _set_joints(body: int, client: int, q) -> None:
@@ -98,7 +101,7 @@ class PandaKinematics:
 
     def __init__(self, rest=REST):
         self.client = p.connect(p.DIRECT)
-        self.body = _load_panda(self.client)
+        self.body = _load_panda(self.client, shapes=False)
         self.rest = np.asarray(rest, dtype=float)
         _set_joints(self.body, self.client, self.rest)
 
