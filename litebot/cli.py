@@ -7,6 +7,10 @@ captures the wrist view and writes ``out/wrist_rgb.png`` and ``out/wrist_depth.p
 ``--suite FILE --trial ID`` or ``--trial-json`` says otherwise), checks the task with the
 simulator's ground truth, and writes ``out/<trial id>/``: ``report.json``, the match drawing of
 every alignment iteration, the error curve and a GIF of the run seen over the shoulder.
+
+``litebot eval`` runs a whole suite for one or more presets and methods, in parallel, and writes
+``results.json``, Table 4.2's ``table.md``/``table.csv`` and Figure 4.6's ``success.png``
+(:mod:`litebot.evaluate`).
 """
 
 from __future__ import annotations
@@ -167,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--renderer", choices=["auto", "egl", "tiny"], help="override the renderer")
     run.add_argument("--gif-pieces", type=int, default=3, help="GIF frames per arm move")
     run.set_defaults(func=cmd_run)
+    from .evaluate import add_eval_parser  # the sweep's options live beside the sweep
+    add_eval_parser(sub)
     return parser
 
 
