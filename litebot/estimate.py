@@ -135,6 +135,21 @@ class EstimateConfig:
     icp_accept_m : float or None
         Reliable keypoints whose trimmed ICP refinement fits within this RMS are kept without
         running the yaw fan (which costs more than the rest of ICP); None always runs the fan.
+    free_space_m : float
+        A point of one cloud moved by the estimate contradicts the other capture when that camera
+        saw farther than the point by more than this, metres (it saw through where the point
+        would be: free space).
+    free_space_share : float
+        The chosen fit is questioned when more than this share of either cloud's covisible points
+        contradicts the other capture (a repeating pattern slid by one period leaves an object
+        where the other view saw empty table: the domino line's end).
+    hypotheses : int
+        Then up to this many further hypotheses come from sequential RANSAC over the cross-checked
+        matches on the foreground (without GMS, which keeps next to nothing on small repeated
+        objects), each refined by ICP; 0 turns the check off.
+    hypothesis_rms_m : float
+        A hypothesis replaces the chosen fit when it contradicts the captures less and its ICP
+        RMS is at most this much worse, metres.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
     """
@@ -173,6 +188,10 @@ class EstimateConfig:
     border_px: int = 4
     keypoint_tolerance_m: float = 0.001
     icp_accept_m: float | None = 0.003
+    free_space_m: float = 0.01
+    free_space_share: float = 0.02
+    hypotheses: int = 4
+    hypothesis_rms_m: float = 0.001
     seed: int = 0
 
     def __post_init__(self):
@@ -555,6 +574,93 @@ def _icp_decide(src, dst, X_kp, config):
     return _icp(src, dst, X_kp if decided == "keypoints" else fan.X, 1, config), decided, residuals
 
 
+def _seen_through(p_W: np.ndarray, obs, tol: float, kernel: int = 5) -> tuple:
+    """(contradicting, covisible) counts of points ``p_W`` in the capture ``obs``: covisible
+    where they project into the image in front of the camera, contradicting where every depth
+    of the ``kernel``-pixel neighbourhood lies farther than the point by ``tol`` (the camera saw
+    through where the point would be; the neighbourhood forgives silhouettes)."""
+    uv, z = project_points(p_W, obs.K, obs.X_WC)
+    h, w = obs.depth.shape
+    ok = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    if not ok.any():
+        return 0, 0
+    nearest = cv2.erode(obs.depth, np.ones((kernel, kernel), np.uint8))  # a min filter
+    seen = nearest[uv[ok, 1].astype(int), uv[ok, 0].astype(int)]
+    return int(np.count_nonzero(seen > z[ok] + tol)), int(ok.sum())
+
+
+def free_space_share(X: np.ndarray, src: np.ndarray, dst: np.ndarray, obs_live, obs_demo,
+                     tol: float = 0.01) -> float:
+    """How much of the two clouds the estimate ``X`` (demo world to live world) puts where the
+    other camera saw empty space: the larger share over the demo points ``src`` moved into the
+    live capture and the live points ``dst`` moved back into the demo capture.
+
+    ICP and a one-sided nearest-neighbour error only ask that each demo point find a live one;
+    an extra live object where the demo view showed table costs them nothing. This test charges
+    it, so it tells a repeating pattern's true placement from one slid by a period when one of
+    the views sees the pattern's end (the first domino of a line and the table before it).
+    """
+    c_s, n_s = _seen_through(_transform(X, src), obs_live, tol)
+    c_d, n_d = _seen_through(_transform(np.linalg.inv(X), dst), obs_demo, tol)
+    return max(c_s / max(n_s, 1), c_d / max(n_d, 1))
+
+
+def _match_hypotheses(matches: Matches | None, fg_live, fg_demo, obs_live, obs_demo,
+                      config: EstimateConfig) -> list:
+    """Motions proposed by sequential RANSAC over the cross-checked matches whose both ends lie
+    on the foreground, GMS left out: each round's inliers are removed before the next, so each
+    placement of a repeated object that several matches agree on is proposed once."""
+    if matches is None or len(matches.query) < 3 or fg_live is None or fg_demo is None:
+        return []
+    keep = matches.masks.get("cross_check", np.ones(len(matches.query), bool)).copy()
+    keep &= segmentation_filter(matches.uv_live, matches.uv_demo, fg_live.mask, fg_demo.mask,
+                                False)
+    if keep.sum() < 3:
+        return []
+    lifted = lift_matches(matches.uv_live[keep], matches.uv_demo[keep], obs_live.depth,
+                          obs_demo.depth, obs_live.K, obs_demo.K, obs_live.X_WC, obs_demo.X_WC,
+                          far=obs_live.far)
+    P, Q = lifted.p_live_W, lifted.p_demo_W
+    alive, out = np.ones(len(P), bool), []
+    for k in range(config.hypotheses):
+        if alive.sum() < 3:
+            break
+        idx = np.flatnonzero(alive)
+        a = ransac_kabsch(P[idx], Q[idx], config.inlier_distance_m,
+                          iterations=config.ransac_iterations, rng=config.seed + k)
+        if not a:
+            break
+        out.append(a.as_matrix())
+        alive[idx[a.inliers]] = False
+    return out
+
+
+def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
+                  config: EstimateConfig, counts, residuals):
+    """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
+    hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS."""
+    if not chosen or config.hypotheses <= 0:
+        return chosen, decided
+    share = free_space_share(chosen.X, src, dst, obs_live, obs_demo, config.free_space_m)
+    residuals["free_space"] = share
+    if share <= config.free_space_share:
+        return chosen, decided
+    hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config)
+    counts["hypotheses"] = len(hyps)
+    best, best_share = chosen, share
+    for X in hyps:
+        fit = _refine_covisible(_icp(src, dst, X, 1, config), src, dst, obs_live, obs_demo, config)
+        if not fit or fit.rms > chosen.rms + config.hypothesis_rms_m:
+            continue
+        s = free_space_share(fit.X, src, dst, obs_live, obs_demo, config.free_space_m)
+        if s < best_share - config.free_space_share:
+            best, best_share = fit, s
+    if best is chosen:
+        return chosen, decided
+    residuals["free_space"] = best_share
+    return best, "hypotheses"
+
+
 def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
                     demo_features: DemoFeatures | None = None) -> MotionEstimate:
     """Estimate the object's motion from the demonstration scene to the live one.
@@ -645,6 +751,10 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     chosen, decided, residuals = _icp_decide(src, dst, X_kp, config)
     chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     seconds["icp"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,
+                                    fg_live, demo.foreground, config, counts, residuals)
+    seconds["free_space"] = time.perf_counter() - t0
     if not chosen:
         if reliable:
             seconds["total"] = sum(seconds.values())
