@@ -77,7 +77,15 @@ class AlignConfig:
         Largest translation (metres) and rotation (degrees) of one step of the closed loop; a
         longer step is shortened along the same path (positions linear, orientation slerp).
     move_steps : int or None
-        Waypoints of each alignment move (the robot's own choice when None).
+        Waypoints of each alignment move; None: ``ceil`` of the step over ``waypoint_m`` or
+        ``waypoint_deg``, at least 2 (an alignment step is short and needs no fine Cartesian path;
+        measured on the sim's Panda, 60 degrees in 6 waypoints arrive within 0.1 degree, in 3
+        they stop 4 degrees short).
+    waypoint_m, waypoint_deg : float
+        Longest translation (metres) and turn (degrees) between two waypoints of a move.
+    reach_m, reach_deg : float
+        After each move the arm must stand within this of the commanded pose (1 mm, 0.5 deg);
+        otherwise it is moved again on the robot's own finer path.
     search_offsets : tuple of (dx, dy, dz)
         Poses of the bounded search, world-frame offsets from the start pose, metres.
     error_points : int
@@ -93,6 +101,10 @@ class AlignConfig:
     max_step_m: float = 0.25
     max_step_deg: float = 90.0
     move_steps: Optional[int] = None
+    waypoint_m: float = 0.03
+    waypoint_deg: float = 10.0
+    reach_m: float = 0.001
+    reach_deg: float = 0.5
     search_offsets: Tuple[Tuple[float, float, float], ...] = SEARCH_OFFSETS
     error_points: int = 400
     planar: bool = True
@@ -322,13 +334,30 @@ def _move(robot: Robot, X: np.ndarray, steps, seconds: dict) -> None:
     seconds["move"] = time.perf_counter() - t0
 
 
-def _move_or_halve(robot, X_here, X_next, steps, seconds, tries: int = 3):
+def _align_move(robot: Robot, X_here: np.ndarray, X: np.ndarray, config: "AlignConfig",
+                seconds: dict) -> None:
+    """One alignment move with few waypoints, checked: if the arm stops farther than
+    ``reach_m`` / ``reach_deg`` from ``X``, it moves again on the robot's own path."""
+    steps = config.move_steps
+    if steps is None:
+        steps = max(2, int(np.ceil(max(np.linalg.norm(X[:3, 3] - X_here[:3, 3]) / config.waypoint_m,
+                                       _angle_deg(X_here, X) / config.waypoint_deg))))
+    t0 = time.perf_counter()
+    robot.move_to(X, steps=steps)
+    X_at = np.asarray(robot.ee_pose(), dtype=float)
+    if (np.linalg.norm(X_at[:3, 3] - X[:3, 3]) > config.reach_m
+            or _angle_deg(X_at, X) > config.reach_deg):
+        robot.move_to(X, steps=None)
+    seconds["move"] = time.perf_counter() - t0
+
+
+def _move_or_halve(robot, X_here, X_next, config, seconds, tries: int = 3):
     """Move to ``X_next``; if the arm refuses (out of reach along the way), try half the step,
     up to ``tries`` times. Returns the pose moved to and, if all were refused, why."""
     why = ""
     for _ in range(tries):
         try:
-            _move(robot, X_next, steps, seconds)
+            _align_move(robot, X_here, X_next, config, seconds)
             return X_next, ""
         except RuntimeError as e:  # e.g. UnreachableError: the arm did not move
             why = f"{type(e).__name__}: {e}"
@@ -453,7 +482,7 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
         step = X_next @ np.linalg.inv(X_here) if moving else np.eye(4)
         unreachable = ""
         if moving:
-            X_next, unreachable = _move_or_halve(robot, X_here, X_next, config.move_steps, seconds)
+            X_next, unreachable = _move_or_halve(robot, X_here, X_next, config, seconds)
             step = X_next @ np.linalg.inv(X_here) if not unreachable else np.eye(4)
         iterations.append(Iteration(i, X_here, dict(est.counts), err, kp_err, step, est.decided,
                                     dict(seconds), est, live))

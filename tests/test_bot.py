@@ -77,3 +77,21 @@ def test_empty_table_is_reported_not_raised(corpus):
     assert result.status == "align_failed" and not result
     assert "search poses" in result.message
     json.dumps(result.to_json())
+
+
+def test_domino_line_of_table_4_1_topples(corpus):
+    """The line of identical dominoes is a repeating pattern: a fit slid by one domino (4 cm)
+    looks as good to ICP and to a one-sided view error, and then the push starts behind the
+    second domino. The free-space check must keep the first domino where it is."""
+    from litebot.scenes import load_suite
+    from litebot.sim import World
+    from litebot.sim.tasks import check
+
+    trial = load_suite("data/suites/thesis.json")["domino-1"]
+    bot = LiteBot(corpus, preset("default"))
+    with World.from_trial(trial, image_size=512) as world:
+        result = bot.run(world)
+        outcome = check(world, trial.task)
+    assert result.status == "executed", result.message
+    assert result.demo == "domino" and result.align.converged, result.align.reason
+    assert outcome.success, outcome.message
