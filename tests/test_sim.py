@@ -184,3 +184,14 @@ def test_light_direction_changes_the_picture_not_the_depth():
             views.append(w.capture())
     assert np.abs(views[0].rgb.astype(float) - views[1].rgb).mean() > 5.0
     np.testing.assert_allclose(views[0].depth, views[1].depth, atol=1e-5)
+
+
+def test_from_trial_warms_the_renderer_up():
+    with scene("mug", [0.5, 0.0], 0.0, image_size=256) as w:
+        if w.renderer != "egl":
+            pytest.skip("only the EGL path has a start-up cost")
+        w.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+        first = w.capture().meta["render_seconds"]
+        later = min(w.capture().meta["render_seconds"] for _ in range(3))
+        # a cold EGL world takes ~0.45 s for its first frame; a warm one about what later frames take
+        assert first < max(4 * later, 0.15)

@@ -208,6 +208,7 @@ class World:
                 world.add_object(spec, role="distractor")
             world.trial = trial
             world.settle(settle_s)
+            world.warm_up()
         except Exception:
             world.close()
             raise
@@ -322,6 +323,21 @@ class World:
                            K=camera.K, X_WC=np.asarray(X_WC, dtype=float),
                            X_WE=np.eye(4) if X_WE is None else X_WE, renderer=self.renderer,
                            near=camera.near, far=camera.far, meta={"render_seconds": seconds})
+
+    def warm_up(self, frames: int = 2) -> None:
+        """Render a few tiny frames so that the renderer's one-off start-up cost is paid now.
+
+        The EGL path runs Mesa's llvmpipe, which compiles its shaders on first use: the first two
+        frames of a world take ~0.45 s and ~0.2 s, every later one ~0.05 s at 512x512. A real
+        wrist camera streams and has no such cost, so ``from_trial`` pays it while building the
+        scene rather than charging it to the first captures of a run.
+        """
+        if self.renderer != "egl":
+            return
+        small = CameraModel(64, 64, fov_deg=self.camera.fov_deg, near=self.camera.near,
+                            far=self.camera.far)
+        for _ in range(frames):
+            self.render(self.camera_pose(), small)
 
     def _light(self) -> dict:
         return {} if self.light_direction is None else {"lightDirection": self.light_direction}
