@@ -79,8 +79,26 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
             plt.close(fig)
         return result
 
-    button.on_click(rerun)
+    pending = w.HTML()
+
+    def changed(_=None):
+        # say what the next run will use, so a moved slider is visibly taken into account
+        ran = state["config"]
+        diffs = [f"{name} {getattr(ran.align, name, getattr(ran, name, None))} &rarr; {c.value}"
+                 for name, c in controls.items()
+                 if c.value != getattr(ran.align, name, getattr(ran, name, None))]
+        pending.value = ("<i>changed: " + "; ".join(diffs) + " &mdash; press <b>run again</b></i>"
+                         if diffs else "")
+
+    def rerun_and_clear(_=None):
+        result = rerun()
+        changed()
+        return result
+
+    for c in controls.values():
+        c.observe(changed, names="value")
+    button.on_click(rerun_and_clear)
     box = w.VBox([w.HBox(list(controls.values())[:3]), w.HBox(list(controls.values())[3:] + [button]),
-                  summary, image])
-    box.controls, box.state, box.rerun = controls, state, rerun
+                  pending, summary, image])
+    box.controls, box.state, box.rerun = controls, state, rerun_and_clear
     return box
