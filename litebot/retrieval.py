@@ -23,7 +23,10 @@ trajectory transfer.
        has a truncated footprint; then only "the live part is not larger" is checked.
     3. *Shortlist.* A similarity ``exp(-distance)`` for every (live blob, demonstration blob)
        pair, weighted by the live blob's salience (central, whole blobs count most: the robot
-       was pointed at the task's object); a demonstration scores its best pair. This stage only
+       was pointed at the task's object) and by how near the live blob stands to where the
+       demonstration's object stood on the table (the context's camera pose places it; of two
+       known objects in view, a distractor is rarely where its own demonstration was); a
+       demonstration scores its best pair. This stage only
        reads cached vectors and costs well under a millisecond per hundred demonstrations.
     4. *Re-rank* the ``top_k`` best by the number of GMS-consistent ORB matches (3.7) between
        the live foreground and each one's cached keypoints; a textured object (jenga's print,
@@ -53,6 +56,7 @@ from typing import Dict, List, Sequence, Tuple
 import cv2
 import numpy as np
 
+from litebot.camera import transform_points
 from litebot.demo import Corpus, Demonstration, load_corpus
 from litebot.foreground import foreground_from_depth
 from litebot.robot import Observation
@@ -62,7 +66,7 @@ __all__ = ["RetrievalError", "RetrievalWarning", "Ranking", "BlobDescriptor", "M
            "context_hash", "LOW_SCORE"]
 
 METHODS = ("classical", "dino")
-VERSIONS = {"classical": 1, "dino": 1}
+VERSIONS = {"classical": 2, "dino": 1}
 EMBEDDINGS_DIR = "embeddings"
 
 #: Below this best score :func:`retrieve` says the corpus may lack the live view's task.
@@ -72,7 +76,11 @@ LOW_SCORE = {"classical": 0.2, "dino": 0.5}
 N_HUE, N_SAT, N_VAL = 12, 2, 4
 GREY_SAT = 0.25  # HSV saturation below which a pixel is grey (black, white, wood in shadow)
 SHAPE_FIELDS = ("log_height", "log_part_area", "elongation", "log_parts", "truncated",
-                "cx", "cy")
+                "cx", "cy", "wx", "wy")
+#: how far (m, on the table) a live object may stand from where its demonstration's object stood
+#: before the pair's similarity halves: the suites move objects up to ~10 cm, distractors stand
+#: elsewhere
+NEAR_M = 0.18
 N_COLOUR = N_HUE * N_SAT + N_VAL
 #: distance weights: colour (Hellinger), log height, log part area, elongation, log part count
 WEIGHTS = dict(colour=3.0, height=1.5, area=1.0, elongation=1.0, parts=0.3)
@@ -147,7 +155,8 @@ class BlobDescriptor:
     shape : ndarray of shape (B, len(SHAPE_FIELDS))
         log height (m), log median part area (m²), elongation (1 - minor/major principal
         spread, in [0, 1]), log number of parts, truncated (1 when the blob touches the image
-        border), centroid (cx, cy) as a fraction of the image size.
+        border), centroid (cx, cy) as a fraction of the image size, and where the blob stands
+        on the table, (wx, wy) in the world frame (m), from its pixels' depth and the camera pose.
     labels : ndarray of shape (H, W), int32
         Blob label per pixel (0 background), for figures; not cached.
     """
@@ -263,8 +272,10 @@ def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float
             else np.array([1.0, 1.0])
         elong = 1.0 - float(np.sqrt(max(ev[0], 0.0) / max(ev[1], 1e-12)))
         truncated = float(rows.min() <= 1 or cols.min() <= 1 or rows.max() >= h - 2 or cols.max() >= w - 2)
+        p_W = transform_points(np.asarray(obs.X_WC, float), np.stack([x, y, z], 1)).mean(axis=0)
         shapes.append([np.log(max(height, 1e-3)), np.log(float(np.median(part_areas))), elong,
-                       np.log(len(part_areas)), truncated, (cols.mean() + 0.5) / w, (rows.mean() + 0.5) / h])
+                       np.log(len(part_areas)), truncated, (cols.mean() + 0.5) / w, (rows.mean() + 0.5) / h,
+                       p_W[0], p_W[1]])
         colours.append(_colour_hist(obs.rgb[rows, cols]))
         keep[sel] = len(shapes)
     if not shapes:
@@ -297,8 +308,17 @@ def _salience(shape: np.ndarray) -> np.ndarray:
     return (1.0 - 0.3 * r ** 2) * np.where(shape[:, 4] > 0, 0.85, 1.0)
 
 
+def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m) -> np.ndarray:
+    """How plausibly each live blob is each demonstration blob's object, moved: 1 where it stands
+    where the demonstrated object stood, 1/2 at ``near_m`` away. ndarray of shape (L, B)."""
+    if near_m is None:
+        return np.ones((len(live_shape), len(shape)))
+    d2 = ((live_shape[:, None, 7:9] - shape[None, :, 7:9]) ** 2).sum(-1)
+    return np.exp(-np.log(2.0) * d2 / near_m ** 2)
+
+
 def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray,
-                     owner: np.ndarray, n_demos: int) -> np.ndarray:
+                     owner: np.ndarray, n_demos: int, near_m=NEAR_M) -> np.ndarray:
     """Best-pair similarity of each demonstration from stacked blob descriptors.
 
     Parameters
@@ -308,17 +328,23 @@ def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray
         Every demonstration's blob descriptors, stacked.
     owner : ndarray of shape (B,), int
         Which demonstration (0..n_demos-1) each blob belongs to.
+    near_m : float or None
+        Weigh each pair by how near the live blob stands to where the demonstration's blob stood
+        (:func:`_proximity`): of two known objects in view, the one the demonstration was shown
+        near is the task's. The context carries its camera pose (thesis 3.2.4), so this is known
+        from the demonstration alone. None ignores where objects stand.
 
     Returns
     -------
     ndarray of shape (n_demos,)
-        ``max over pairs of salience(live blob) * exp(-distance)``; 0 for a demonstration
-        without blobs, or when the live view has none.
+        ``max over pairs of salience(live blob) * proximity * exp(-distance)``; 0 for a
+        demonstration without blobs, or when the live view has none.
     """
     out = np.zeros(n_demos)
     if len(live) == 0 or len(colour) == 0:
         return out
     sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape))
+    sim = sim * _proximity(live.shape, shape, near_m)
     best = (sim * _salience(live.shape)[:, None]).max(axis=0)
     np.maximum.at(out, owner, best)
     return out
@@ -615,7 +641,7 @@ def _classical(live, entries, seconds, options):
     seconds["live_blobs"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     colour, shape, owner = stack_entries(entries)
-    short = shortlist_scores(blobs, colour, shape, owner, len(entries))
+    short = shortlist_scores(blobs, colour, shape, owner, len(entries), options.get("near_m", NEAR_M))
     seconds["shortlist"] = time.perf_counter() - t0
     detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {}}
     if not options.get("rerank", True) or len(blobs) == 0:

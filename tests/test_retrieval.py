@@ -14,7 +14,7 @@ import pytest
 
 from litebot.demo import load_corpus
 from litebot.retrieval import (RetrievalError, RetrievalWarning, ensure_embeddings, retrieve,
-                               stack_entries, shortlist_scores, describe_blobs)
+                               stack_entries, shortlist_scores, describe_blobs, VERSIONS)
 
 DEMOS = Path(__file__).resolve().parents[1] / "data" / "demos"
 NAMES = ("lego", "mug", "ball", "jenga", "domino")
@@ -116,7 +116,7 @@ def test_embeddings_cached_and_recomputed_when_stale(corpus_dir, lives):
     first = ensure_embeddings(c, "classical")
     paths = [Path(p) for p in first["paths"]]
     assert len(paths) == 5 and all(p.is_file() for p in paths)
-    assert all(p.parent.name == "embeddings" and p.name == "classical-v1.npz" for p in paths)
+    assert all(p.parent.name == "embeddings" and p.name == f"classical-v{VERSIONS['classical']}.npz" for p in paths)
     assert ensure_embeddings(c, "classical")["computed"] == 0
     r = retrieve(c, lives["lego", "look"])
     assert r.detail["cache"] == {"read": 5, "computed": 0}
@@ -143,3 +143,18 @@ def test_shortlist_over_1000_is_fast(corpus):
     s = shortlist_scores(live, colour, shape, owner, len(colour))
     assert time.perf_counter() - t0 < 0.05
     assert s.shape == (1000,) and np.argmax(s) // 200 == 1
+
+
+def test_where_objects_stand_breaks_a_tie_between_two_known_objects():
+    """Two known objects in view: the one standing near where its demonstration was is the task's."""
+    colour = np.eye(2)  # two blobs alike in everything but where they stand
+    shape = np.zeros((2, 9))
+    shape[:, 7:9] = [[0.4, -0.1], [0.6, 0.0]]  # where each demonstration's object stood
+    from litebot.retrieval import BlobDescriptor
+    live_shape = np.zeros((2, 9))
+    live_shape[:, 7:9] = [[0.42, -0.12], [0.51, -0.15]]  # demo 0's object moved 3 cm; demo 1's 17 cm
+    live = BlobDescriptor(np.eye(2), live_shape)
+    near = shortlist_scores(live, colour, shape, np.array([0, 1]), 2)
+    assert near[0] > 1.5 * near[1]
+    blind = shortlist_scores(live, colour, shape, np.array([0, 1]), 2, near_m=None)
+    np.testing.assert_allclose(blind[0], blind[1])
