@@ -63,3 +63,40 @@ def robustness_figure(curves: Dict[str, Sequence[tuple]], xlabels: Dict[str, str
     axes[0].set_ylabel("success rate (%)")
     fig.tight_layout()
     return fig
+
+
+def success_comparison_figure(results: dict, thesis_results: dict, figsize=(11.0, 3.4)) -> Figure:
+    """Our success per object beside Figure 4.6's (the thesis's Table 4.2 success rates).
+
+    Parameters
+    ----------
+    results : dict
+        Our ``results.json``.
+    thesis_results : dict
+        The thesis's rows in the same shape (:func:`litebot.report.thesis_as_results`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels sharing the y axis: ours on the left, the thesis's on the right.
+    """
+    from ..evaluate import run_label
+    fig = Figure(figsize=figsize)
+    axes = fig.subplots(1, 2, sharey=True)
+    tasks = [t for t in OBJECT_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
+    for ax, res, title in ((axes[0], results, f"ours: suite {results['suite']!r}"),
+                           (axes[1], thesis_results, "thesis: Figure 4.6 (Table 4.2's s)")):
+        runs = res["runs"]
+        width = 0.8 / max(len(runs), 1)
+        x = np.arange(len(tasks))
+        for i, run in enumerate(runs):
+            rates = [100 * run["summary"]["per_task"].get(t, {}).get("success_rate", np.nan) for t in tasks]
+            ax.bar(x - 0.4 + width * (i + 0.5), rates, width, label=run_label(run, runs))
+        ax.set_xticks(x, [t.capitalize() for t in tasks])
+        ax.set_ylim(0, 105)
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].set_ylabel("success rate (%)")
+    fig.tight_layout()
+    return fig
