@@ -638,7 +638,8 @@ def _match_hypotheses(matches: Matches | None, fg_live, fg_demo, obs_live, obs_d
 def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
                   config: EstimateConfig, counts, residuals):
     """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
-    hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS."""
+    hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS;
+    one replaces ``chosen`` only when it at least halves the share."""
     if not chosen or config.hypotheses <= 0:
         return chosen, decided
     share = free_space_share(chosen.X, src, dst, obs_live, obs_demo, config.free_space_m)
@@ -653,7 +654,9 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         if not fit or fit.rms > chosen.rms + config.hypothesis_rms_m:
             continue
         s = free_space_share(fit.X, src, dst, obs_live, obs_demo, config.free_space_m)
-        if s < best_share - config.free_space_share:
+        # a clear win only: at least halve the contradiction (a mirrored mug, its handle the
+        # only tell, fits its own silhouette about as well and may shave off a few per cent)
+        if s < best_share - config.free_space_share and s < 0.5 * best_share:
             best, best_share = fit, s
     if best is chosen:
         return chosen, decided
