@@ -559,11 +559,13 @@ def assemble(suite_name: str, runs, trials, done: dict, machine: dict, perturbat
 # -- outputs ---------------------------------------------------------------------------------
 
 def run_label(run: dict, runs: List[dict]) -> str:
-    """A row's name: Table 4.2's method name, with the preset when several presets are compared."""
+    """A row's name: Table 4.2's method name, with the preset unless the rows are one preset's
+    methods (a ``--methods`` sweep), so a lone ``default`` run is not mistaken for Table 4.2's
+    plain ORB + GMS row."""
     label = METHOD_LABELS.get(run["method"], run["method"])
     presets = {r["preset"] for r in runs}
     methods = [r["method"] for r in runs]
-    if len(presets) > 1 or len(set(methods)) < len(methods):
+    if len(runs) == 1 or len(presets) > 1 or len(set(methods)) < len(methods):
         label = f"{run['preset']}: {label}"
     return label
 

@@ -97,7 +97,7 @@ def test_results_shape_and_files(real_sweep):
     for f in ("table.md", "table.csv", "success.png"):
         assert (out / f).stat().st_size > 0
     table = (out / "table.md").read_text()
-    assert "| ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
+    assert "| default: ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
