@@ -56,30 +56,35 @@ class RendererError(RuntimeError):
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
-    """Silence what PyBullet's C code prints (EGL banners) while keeping Python's stdout."""
+def _quiet_stdout(stderr: bool = False):
+    """Silence what PyBullet's C code prints (EGL banners) while keeping Python's own streams;
+    ``stderr=True`` silences C's stderr too (the plugin's "EGL device choice" line)."""
+    streams = [sys.__stdout__] + ([sys.__stderr__] if stderr else [])
     try:
-        fd = sys.__stdout__.fileno()
+        fds = [s.fileno() for s in streams]
     except (AttributeError, ValueError, OSError):
         yield
         return
-    sys.stdout.flush()
-    saved = os.dup(fd)
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = [os.dup(fd) for fd in fds]
     try:
         with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), fd)
+            for fd in fds:
+                os.dup2(devnull.fileno(), fd)
         yield
     finally:
-        _LIBC.fflush(None)  # C's buffer, else a pipe gets the banner later
-        os.dup2(saved, fd)
-        os.close(saved)
+        _LIBC.fflush(None)  # C's buffers, else a pipe gets the banner later
+        for fd, keep in zip(fds, saved):
+            os.dup2(keep, fd)
+            os.close(keep)
 
 
 def _load_egl(client: int) -> bool:
     loader = pkgutil.get_loader("eglRenderer")
     if loader is None:
         return False
-    with _quiet_stdout():
+    with _quiet_stdout(stderr=True):  # a failure shows in the return value, and we say so
         plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=client)
     return plugin >= 0
 
