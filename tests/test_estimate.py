@@ -64,9 +64,10 @@ def scenes():
     return {name: scene_pair(name) for name in CASES}
 
 
-@pytest.mark.parametrize("name", list(CASES))
-def test_motion_within_5mm_and_3deg(scenes, name):
-    (obs_demo, obs_live), (X_demo, X_live) = scenes[name]
+def assert_accurate(pair, name):
+    """The estimated motion within 5 mm, and 3 degrees (lego modulo 90; ball translation only;
+    mug 5 degrees) of the true one."""
+    (obs_demo, obs_live), (X_demo, X_live) = pair
     config = EstimateConfig()
     est = estimate_motion(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
     assert est, est.message
@@ -74,6 +75,12 @@ def test_motion_within_5mm_and_3deg(scenes, name):
     assert t_err < 0.005, f"{name}: {t_err * 1000:.1f} mm ({est.decided})"
     if name != "ball":
         assert sym < MAX_ROTATION_DEG.get(name, 3.0), f"{name}: {sym:.1f} deg ({est.decided})"
+    return est
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_motion_within_5mm_and_3deg(scenes, name):
+    est = assert_accurate(scenes[name], name)
     assert est.decided in ("keypoints", "icp")
     assert set(est.seconds) >= {"foreground", "orb", "matching", "icp", "total"}
 
@@ -148,11 +155,4 @@ def scenes_1024():
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_motion_within_5mm_and_3deg_at_1024(scenes_1024, name):
-    (obs_demo, obs_live), (X_demo, X_live) = scenes_1024[name]
-    config = EstimateConfig()
-    est = estimate_motion(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
-    assert est, est.message
-    t_err, rot, sym = motion_errors(name, est.X_motion, X_demo, X_live)
-    assert t_err < 0.005, f"{name}: {t_err * 1000:.1f} mm ({est.decided})"
-    if name != "ball":
-        assert sym < MAX_ROTATION_DEG.get(name, 3.0), f"{name}: {sym:.1f} deg ({est.decided})"
+    assert_accurate(scenes_1024[name], name)
