@@ -29,7 +29,7 @@ def comparison(thesis_run: dict, default_run: dict, thesis: dict) -> str:
             s = run["summary"]
             ref = thesis["table_4_2"]["methods"].get(run["method"]) if run["preset"] == "thesis" else None
             theirs = "-" if ref is None else f"{100 * ref['success_rate']:.0f}%"
-            rows.append(f"| {run['preset']}: {run_label(run, [run])} | {100 * s['success_rate']:.0f}% "
+            rows.append(f"| {run_label(run, [run])} | {100 * s['success_rate']:.0f}% "
                         f"({s['successes']}/{s['trials']}) | {theirs} "
                         f"| {s['peak_rss_mib']:.0f} | {s['align_seconds_median']:.2f} |")
     mem, t = thesis["memory"], thesis["time"]
