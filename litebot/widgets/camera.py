@@ -7,6 +7,7 @@ shows can be computed and tested without a browser; :func:`pixel_lift_panel` wir
 from dataclasses import dataclass
 
 from ..viz import figure_png as _render
+from ._panel import wire
 
 
 @dataclass
@@ -94,11 +95,5 @@ def pixel_lift_panel(world_or_observation, column=None, row=None):
         state.lift, state.png = lift, png
 
     state = PixelLiftPanelState(observation=observation, lift=None, figure=figure, png=b"")
-    update()
-    for slider in sliders.values():
-        slider.observe(update, names="value")
-
-    panel = widgets.VBox([widgets.HBox([*sliders.values()]), image, readout])
-    panel.sliders = sliders
-    panel.state = state
-    return panel
+    box = widgets.VBox([widgets.HBox([*sliders.values()]), image, readout])
+    return wire(sliders, update, box, sliders=sliders, state=state)

@@ -17,6 +17,7 @@ import numpy as np
 from litebot.keypoints import detect
 from litebot.matching import brute_force, gms, outlier_filter, segmentation_filter
 from litebot.viz import figure_png
+from litebot.widgets._panel import wire
 
 
 def _render(figure):
@@ -164,14 +165,8 @@ def keypoint_panel(image, depth=None, K=None):
         state.features, state.mask, state.png = features, mask, png
 
     state = KeypointPanelState(features=None, mask=None, figure=figure, png=b"")
-    update()
-    for control in controls.values():
-        control.observe(update, names="value")
-
-    panel = widgets.VBox([widgets.HBox([widgets.VBox([*controls.values(), readout]), image_widget])])
-    panel.controls = controls
-    panel.state = state
-    return panel
+    box = widgets.VBox([widgets.HBox([widgets.VBox([*controls.values(), readout]), image_widget])])
+    return wire(controls, update, box, controls=controls, state=state)
 
 
 # -- matching and GMS ------------------------------------------------------------------------
@@ -272,14 +267,8 @@ def matching_panel(obs_live, obs_demo, foreground=False, detector=None):
         state.matches, state.png = matches, png
 
     state = MatchingPanelState(matches=None, features=(f_live, f_demo), figure=figure, png=b"")
-    update()
-    for control in controls.values():
-        control.observe(update, names="value")
-
-    panel = widgets.VBox([widgets.HBox([widgets.VBox([*controls.values(), readout]), image_widget])])
-    panel.controls = controls
-    panel.state = state
-    return panel
+    box = widgets.VBox([widgets.HBox([widgets.VBox([*controls.values(), readout]), image_widget])])
+    return wire(controls, update, box, controls=controls, state=state)
 
 
 # -- the outlier filter and the segmentation filter ------------------------------------------
@@ -405,11 +394,5 @@ def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params
         state.matches, state.outlier, state.png = matches, result, png
 
     state = FilterPanelState(matches=None, outlier=None, figure=figure, png=b"")
-    update()
-    for control in controls.values():
-        control.observe(update, names="value")
-
-    panel = widgets.VBox([widgets.HBox([*controls.values()]), readout, image_widget])
-    panel.controls = controls
-    panel.state = state
-    return panel
+    box = widgets.VBox([widgets.HBox([*controls.values()]), readout, image_widget])
+    return wire(controls, update, box, controls=controls, state=state)

@@ -10,6 +10,7 @@ import numpy as np
 
 from litebot import rotations
 from ..viz import figure_png as _render
+from ._panel import wire
 
 
 @dataclass
@@ -139,11 +140,5 @@ def rotation_panel(azimuth_deg=0.0, elevation_deg=90.0, angle_deg=45.0):
         state.rotation, state.png = rotation, png
 
     state = RotationPanelState(rotation=None, figure=figure, png=b"")
-    update()
-    for slider in sliders.values():
-        slider.observe(update, names="value")
-
-    panel = widgets.VBox([widgets.HBox([widgets.VBox([*sliders.values(), readout]), image])])
-    panel.sliders = sliders
-    panel.state = state
-    return panel
+    box = widgets.VBox([widgets.HBox([widgets.VBox([*sliders.values(), readout]), image])])
+    return wire(sliders, update, box, sliders=sliders, state=state)
