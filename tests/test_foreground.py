@@ -1,6 +1,5 @@
 """Tests of the depth-only foreground: table plane by RANSAC, then height above it."""
 
-import time
 
 import numpy as np
 import pytest
@@ -53,16 +52,11 @@ def test_margin_and_holes():
     assert np.isnan(fg.height[:40]).all()
 
 
-def test_seeded_and_fast():
+def test_seeded():
+    # its speed (about 2-3 ms at 512 x 512) is measured by benchmarks/vision_stages.py
     depth, K, box, _, _ = tilted_table_with_box(n=512)
     a, b = foreground_from_depth(depth, K, rng=5), foreground_from_depth(depth, K, rng=5)
-    assert np.array_equal(a.normal, b.normal)
-    times = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        foreground_from_depth(depth, K)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.015  # measured about 2-3 ms at 512 x 512
+    assert np.array_equal(a.normal, b.normal) and np.array_equal(a.mask, b.mask)
 
 
 def test_usable_as_a_keypoint_mask():

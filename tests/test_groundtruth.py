@@ -4,7 +4,6 @@ thesis Table 4.1: enough of them, visible, and solved exactly by Algorithm 1."""
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
 
 from litebot.camera import pixels_to_world, project_points, sample_depth  # noqa: E402
 from litebot.kabsch import modified_kabsch_umeyama  # noqa: E402

@@ -1,6 +1,5 @@
 """Tests of ICP from a fan of yaw hypotheses."""
 
-import time
 
 import numpy as np
 import pytest
@@ -58,12 +57,11 @@ def test_given_initial_transform(moved):
     assert res.hypothesis == 0 and rotation_error(res.X[:3, :3], X_true[:3, :3]) < 1.0
 
 
-def test_fast_on_a_few_thousand_points(moved):
+def test_repeatable_on_a_few_thousand_points(moved):
+    # its speed (about 30 ms for 2,400 points a side) is measured by benchmarks/vision_stages.py
     src, tgt, _ = moved
-    icp(src, tgt)
-    t0 = time.perf_counter()
-    icp(src, tgt)
-    assert time.perf_counter() - t0 < 0.15  # measured about 30 ms for 2,400 points a side
+    a, b = icp(src, tgt), icp(src, tgt)
+    np.testing.assert_array_equal(a.X, b.X)
 
 
 @pytest.mark.parametrize("src, tgt, fragment", [

@@ -41,5 +41,6 @@ def test_notebook_runs(path, tmp_path):
             os.environ.pop("LITEBOT_FAST", None)
         else:
             os.environ["LITEBOT_FAST"] = env_before
-    assert any(c["cell_type"] == "code" and "assert" in c["source"] for c in nb.cells), \
+    code = [c for c in nb.cells if c["cell_type"] == "code" and c["source"].strip()]
+    assert code and "assert" in code[-1]["source"], \
         f"{path.name}: a notebook ends with asserts on what it teaches"

@@ -10,7 +10,6 @@ from litebot import record as rec
 from litebot.demo import load, load_corpus
 from litebot.scenes import load_suite
 
-sim = pytest.importorskip("litebot.sim")
 from litebot.sim import World, start_pose  # noqa: E402
 from litebot.sim.tasks import check, rest_height  # noqa: E402
 

@@ -186,12 +186,11 @@ def test_light_direction_changes_the_picture_not_the_depth():
     np.testing.assert_allclose(views[0].depth, views[1].depth, atol=1e-5)
 
 
-def test_from_trial_warms_the_renderer_up():
+def test_from_trial_warms_the_renderer_up(monkeypatch):
+    """llvmpipe compiles its shaders on a world's first frames (~0.45 s, ~0.2 s, then ~0.05 s):
+    from_trial pays that while building, not the first captures of a run."""
+    frames = []
+    monkeypatch.setattr(World, "render", lambda self, X_WC, camera, X_WE=None: frames.append(camera.width))
     with scene("mug", [0.5, 0.0], 0.0, image_size=256) as w:
-        if w.renderer != "egl":
-            pytest.skip("only the EGL path has a start-up cost")
-        w.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
-        first = w.capture().meta["render_seconds"]
-        later = min(w.capture().meta["render_seconds"] for _ in range(3))
-        # a cold EGL world takes ~0.45 s for its first frame; a warm one about what later frames take
-        assert first < max(4 * later, 0.15)
+        expected = [64, 64] if w.renderer == "egl" else []
+        assert frames == expected

@@ -8,8 +8,7 @@ import pytest
 from litebot.camera import pixels_to_world, project_points
 from litebot.viz.camera import BACKGROUND, compare_renderers, lift_pixel
 
-widgets = pytest.importorskip("ipywidgets")
-pytest.importorskip("pybullet")
+import ipywidgets as widgets  # noqa: E402
 
 SIZE = 96
 

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-widgets = pytest.importorskip("ipywidgets")
-pytest.importorskip("litebot.sim")
+import ipywidgets as widgets  # noqa: E402
 
 from litebot.demo import load  # noqa: E402
 from litebot.scenes import parse_trial  # noqa: E402

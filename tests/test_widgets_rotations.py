@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 from litebot import rotations as rot
 from litebot.widgets.rotations import rotation_from_sliders
 
-widgets = pytest.importorskip("ipywidgets")
+import ipywidgets as widgets  # noqa: E402
 
 
 @pytest.fixture

@@ -4,8 +4,7 @@ noise and a keypoint count, and read the curve and the picture it drew."""
 import numpy as np
 import pytest
 
-widgets = pytest.importorskip("ipywidgets")
-pytest.importorskip("pybullet")
+import ipywidgets as widgets  # noqa: E402
 
 
 @pytest.fixture(scope="module")
