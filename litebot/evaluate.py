@@ -375,11 +375,12 @@ def _mean(values) -> float:
 
 def machine_info(jobs: int, backend: str) -> dict:
     import joblib
-    import pybullet
+
+    from .sim import api_version
     return {"platform": platform.platform(), "python": platform.python_version(),
             "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
             "numpy": np.__version__, "joblib": joblib.__version__,
-            "pybullet_api": getattr(pybullet, "getAPIVersion", lambda: None)(),
+            "pybullet_api": api_version(),
             "jobs": jobs, "backend": backend}
 
 

@@ -7,4 +7,11 @@
 from .panda import UnreachableError
 from .world import RendererError, World, start_pose
 
-__all__ = ["World", "UnreachableError", "RendererError", "start_pose"]
+__all__ = ["World", "UnreachableError", "RendererError", "start_pose", "api_version"]
+
+
+def api_version():
+    """PyBullet's API version, for the machine record of an evaluation."""
+    import pybullet
+
+    return pybullet.getAPIVersion()
