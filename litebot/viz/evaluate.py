@@ -10,6 +10,18 @@ from matplotlib.figure import Figure
 from ..scenes import OBJECT_NAMES
 
 
+def _success_bars(ax, runs, tasks) -> None:
+    """Grouped bars: one group per object, one bar per run, success rate in per cent."""
+    from ..evaluate import run_label
+    width = 0.8 / max(len(runs), 1)
+    x = np.arange(len(tasks))
+    for i, run in enumerate(runs):
+        rates = [100 * run["summary"]["per_task"].get(t, {}).get("success_rate", np.nan) for t in tasks]
+        ax.bar(x - 0.4 + width * (i + 0.5), rates, width, label=run_label(run, runs))
+    ax.set_xticks(x, [t.capitalize() for t in tasks])
+    ax.set_ylim(0, 105)
+
+
 def success_figure(results: dict, figsize=(8.0, 3.6)) -> Figure:
     """Figure 4.6: grouped bars, the success rate per object for each run (method or preset).
 
@@ -22,18 +34,11 @@ def success_figure(results: dict, figsize=(8.0, 3.6)) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    from ..evaluate import run_label
     runs = results["runs"]
     tasks = [t for t in OBJECT_NAMES if any(t in r["summary"]["per_task"] for r in runs)]
     fig = Figure(figsize=figsize)
     ax = fig.add_subplot()
-    width = 0.8 / max(len(runs), 1)
-    x = np.arange(len(tasks))
-    for i, run in enumerate(runs):
-        rates = [100 * run["summary"]["per_task"].get(t, {}).get("success_rate", np.nan) for t in tasks]
-        ax.bar(x - 0.4 + width * (i + 0.5), rates, width, label=run_label(run, runs))
-    ax.set_xticks(x, [t.capitalize() for t in tasks])
-    ax.set_ylim(0, 105)
+    _success_bars(ax, runs, tasks)
     ax.set_ylabel("success rate (%)")
     ax.set_title(f"Success per object, suite {results['suite']!r} (cf. thesis Figure 4.6)")
     ax.legend(fontsize=7, ncol=2 if len(runs) > 4 else 1, loc="upper left", bbox_to_anchor=(1.0, 1.0))
@@ -80,20 +85,13 @@ def success_comparison_figure(results: dict, thesis_results: dict, figsize=(11.0
     matplotlib.figure.Figure
         Two panels sharing the y axis: ours on the left, the thesis's on the right.
     """
-    from ..evaluate import run_label
     fig = Figure(figsize=figsize)
     axes = fig.subplots(1, 2, sharey=True)
     tasks = [t for t in OBJECT_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
     for ax, res, title in ((axes[0], results, f"ours: suite {results['suite']!r}"),
                            (axes[1], thesis_results, "thesis: Figure 4.6 (Table 4.2's s)")):
         runs = res["runs"]
-        width = 0.8 / max(len(runs), 1)
-        x = np.arange(len(tasks))
-        for i, run in enumerate(runs):
-            rates = [100 * run["summary"]["per_task"].get(t, {}).get("success_rate", np.nan) for t in tasks]
-            ax.bar(x - 0.4 + width * (i + 0.5), rates, width, label=run_label(run, runs))
-        ax.set_xticks(x, [t.capitalize() for t in tasks])
-        ax.set_ylim(0, 105)
+        _success_bars(ax, runs, tasks)
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         ax.grid(axis="y", alpha=0.3)
