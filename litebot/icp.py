@@ -65,38 +65,77 @@ def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 def _kabsch_stack(src: np.ndarray, dst: np.ndarray):
     """Best rotations and translations for stacks of pairs (K, M, 3) -> R (K, 3, 3), t (K, 3)."""
-    cs, cd = src.mean(axis=1), dst.mean(axis=1)
-    H = np.einsum("kni,knj->kij", dst - cd[:, None], src - cs[:, None])
-    U, _, Vt = np.linalg.svd(H)
+    cs, cd = src.mean(axis=1, keepdims=True), dst.mean(axis=1, keepdims=True)
+    # batched matmuls, not einsum: einsum's unoptimised loops cost more than the SVDs here
+    U, _, Vt = np.linalg.svd((dst - cd).transpose(0, 2, 1) @ (src - cs))
     d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
     d[d == 0] = 1.0
     U[:, :, 2] *= d[:, None]  # no reflections (thesis Algorithm 1, lines 6-9)
     R = U @ Vt
-    return R, cd - np.einsum("kij,kj->ki", R, cs)
+    return R, (cd - cs @ R.transpose(0, 2, 1))[:, 0]
+
+
+def _kabsch_one(src: np.ndarray, dst: np.ndarray):
+    """:func:`_kabsch_stack` for one set of pairs (M, 3) -> R (3, 3), t (3,), on plain matmuls:
+    at a few hundred pairs the stacked version's fixed overhead is most of an ICP iteration."""
+    n = len(src)
+    cs, cd = src.sum(axis=0) / n, dst.sum(axis=0) / n
+    U, _, Vt = np.linalg.svd((dst - cd).T @ (src - cs))
+    R = U @ Vt
+    if np.linalg.det(R) < 0:  # det(U) det(Vt) = -1: flip U's last column (Algorithm 1, lines 6-9)
+        U[:, 2] = -U[:, 2]
+        R = U @ Vt
+    return R, cd - R @ cs
 
 
 def _iterate(tree, src, R, t, iterations, trim, tolerance):
     """Run ICP on K hypotheses at once; return R, t, trimmed rms (K,), iterations done, converged."""
+    if len(R) == 1:
+        return _iterate_one(tree, src, R, t, iterations, trim, tolerance)
     k, m = len(R), len(src)
     keep = max(3, int(round(trim * m)))
+    rows = np.arange(k)[:, None]
     prev = np.full(k, np.inf)
     rms = prev
     for it in range(1, iterations + 1):
-        moved = np.einsum("kij,nj->kni", R, src) + t[:, None]
+        moved = src @ R.transpose(0, 2, 1) + t[:, None]                  # (K, M, 3)
         dist, nn = tree.query(moved.reshape(-1, 3))
         dist, nn = dist.reshape(k, m), nn.reshape(k, m)
-        # Trimmed ICP: fit only the `trim` share of closest pairs, so clutter and partial
-        # overlap do not drag the fit.
-        part = np.argpartition(dist, keep - 1, axis=1)[:, :keep]
-        rms = np.sqrt((np.take_along_axis(dist, part, 1) ** 2).mean(axis=1))
-        dR, dt = _kabsch_stack(np.take_along_axis(moved, part[..., None], 1),
-                               tree.data[nn[np.arange(k)[:, None], part]])
+        if keep < m:
+            # Trimmed ICP: fit only the `trim` share of closest pairs, so clutter and partial
+            # overlap do not drag the fit.
+            part = np.argpartition(dist, keep - 1, axis=1)[:, :keep]
+            dist, moved, nn = dist[rows, part], moved[rows, part], nn[rows, part]
+        rms = np.sqrt((dist ** 2).mean(axis=1))
+        dR, dt = _kabsch_stack(moved, tree.data[nn])
         R = dR @ R
-        t = np.einsum("kij,kj->ki", dR, t) + dt
+        t = (dR @ t[:, :, None])[:, :, 0] + dt
         if np.all(np.abs(prev - rms) < tolerance):
             return R, t, rms, it, True
         prev = rms
     return R, t, rms, iterations, False
+
+
+def _iterate_one(tree, src, R, t, iterations, trim, tolerance):
+    """:func:`_iterate` for a single hypothesis, on (3, 3) and (3,) arrays: same steps, a third
+    of the fixed cost per iteration (the k-d tree query is then most of it)."""
+    m = len(src)
+    keep = max(3, int(round(trim * m)))
+    R, t = R[0], t[0]
+    prev = rms = np.inf
+    for it in range(1, iterations + 1):
+        moved = src @ R.T + t
+        dist, nn = tree.query(moved)
+        if keep < m:  # trimmed ICP, as in _iterate
+            part = np.argpartition(dist, keep - 1)[:keep]
+            dist, moved, nn = dist[part], moved[part], nn[part]
+        rms = np.sqrt(dist @ dist / keep)
+        dR, dt = _kabsch_one(moved, tree.data[nn])
+        R, t = dR @ R, dR @ t + dt
+        if abs(prev - rms) < tolerance:
+            return R[None], t[None], np.array([rms]), it, True
+        prev = rms
+    return R[None], t[None], np.array([rms]), iterations, False
 
 
 def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
