@@ -65,6 +65,9 @@ class EstimateConfig:
     features : dict
         Detector parameters (see :func:`litebot.keypoints.detect`). Inside the foreground mask a
         few hundred ORB features cover a tabletop object; the thesis used 10,000 on the whole image.
+        FAST's threshold at 1 rather than 0 keeps exactly the same keypoints and descriptors on
+        both captures of the five thesis objects at 512 and 1024, in about 70 % of the time
+        (measured at 512: domino 7.6 to 5.3 ms, mug 4.6 to 3.5 ms); at 2 they start to differ.
     mask_keypoints : bool
         Detect only on the (dilated) depth foreground.
     mask_dilate_px : int
@@ -155,7 +158,7 @@ class EstimateConfig:
     """
 
     method: str = "orb"
-    features: dict = field(default_factory=lambda: dict(nfeatures=500))
+    features: dict = field(default_factory=lambda: dict(nfeatures=500, fastThreshold=1))
     mask_keypoints: bool = True
     mask_dilate_px: int = 3
     crop_margin_px: int = 40
