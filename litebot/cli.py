@@ -93,8 +93,8 @@ def _trial(args):
 def cmd_run(args) -> int:
     from .bot import LiteBot, dumps, preset
     from .demo import load_corpus
-    from .sim import World
-    from .sim.tasks import check
+    from .sim import world_class
+    from .sim.process import peak_rss_mib
     from .viz.run import (FrameRecorder, error_curve_figure, iteration_matches_figure,
                           save_figure, write_gif)
 
@@ -111,16 +111,19 @@ def cmd_run(args) -> int:
     corpus = load_corpus(args.demos)
     bot = LiteBot(corpus, config)
     t0 = time.perf_counter()
-    with World.from_trial(trial, renderer=config.renderer, image_size=config.image_size) as world:
+    with world_class(args.simulator).from_trial(trial, renderer=config.renderer, image_size=config.image_size) as world:
         t_scene = time.perf_counter() - t0
         recorder = FrameRecorder(world, lambda: world.shoulder_view((240, 180)), pieces=args.gif_pieces)
         recorder.snap()
         result = bot.run(recorder)
-        outcome = check(world, trial.task)
+        outcome = world.check(trial.task)
         recorder.snap()
+    sim_peak = getattr(world, "simulator_peak_rss_mib", None)
+    memory = {"peak_rss_mib": round(peak_rss_mib(), 1), "simulator": args.simulator,
+              "simulator_peak_rss_mib": None if sim_peak is None else round(sim_peak, 1)}
     report = result.to_json()
     report.update(trial=trial.to_json(), scene_seconds=round(t_scene, 3),
-                  task_check={"success": outcome.success, "message": outcome.message})
+                  task_check={"success": outcome.success, "message": outcome.message}, memory=memory)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     written = [out / "report.json"]
     if result.align is not None:
@@ -146,6 +149,9 @@ def cmd_run(args) -> int:
               f"{np.degrees(np.arctan2(a.offset[1, 0], a.offset[0, 0])):.1f} deg")
     print(f"  outcome: {result.status} - {result.message}")
     print(f"  task check (simulator): {'SUCCESS' if outcome.success else 'FAILED'} - {outcome.message}")
+    print(f"  memory: peak RSS {memory['peak_rss_mib']:.0f} MiB LiteBot's process"
+          + (f", {memory['simulator_peak_rss_mib']:.0f} MiB the simulator's"
+             if memory["simulator_peak_rss_mib"] is not None else " (the simulator in it)"))
     print(f"  total {result.timings.get('total', 0):.1f} s; wrote {len(written)} files to {out}/")
     return 0 if outcome.success else 1
 
@@ -170,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--size", type=int, help="override the preset's wrist image size")
     run.add_argument("--renderer", choices=["auto", "egl", "tiny"], help="override the renderer")
     run.add_argument("--gif-pieces", type=int, default=3, help="GIF frames per arm move")
+    run.add_argument("--simulator", default="process", choices=["process", "inline"],
+                     help="the simulated world in its own process (default) or in LiteBot's")
     run.set_defaults(func=cmd_run)
     from .evaluate import add_eval_parser  # the sweep's options live beside the sweep
     add_eval_parser(sub)

@@ -11,7 +11,11 @@ Table 4.2 put into its :class:`~litebot.estimate.EstimateConfig`. For each trial
   demonstration object's pose comes from building the demonstrations' scenes
   (``data/suites/demos.json``): simulator side, as evaluation may;
 - the keypoint matches ``n``, the alignment iterations, the time from live capture to aligned
-  (4.3: 6.11 s in the thesis) and the worker's memory (4.3: peak RSS).
+  (4.3: 6.11 s in the thesis) and memory (4.3: peak RSS): LiteBot's process and, apart, the
+  simulator's. By default each trial's world runs in a process of its own
+  (:class:`litebot.sim.process.WorldProcess`), as a real arm's driver would, so LiteBot's figure
+  is LiteBot's; ``simulator="inline"`` builds the world in the worker, as the thesis did, and
+  its figure is then the sum of both.
 
 Trials run in parallel with joblib, each in its own process and its own PyBullet world; results
 do not depend on the number of processes. Each finished trial is appended to
@@ -28,7 +32,6 @@ import json
 import math
 import os
 import platform
-import resource
 import sys
 import threading
 import time
@@ -43,7 +46,9 @@ from joblib import Parallel, delayed, parallel_config
 from . import __version__
 from .metrics import OBJECT_SYMMETRY, pose_error
 from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
+from .sim import SIMULATORS
 from .sim.perturb import Perturbation
+from .sim.process import peak_rss_mib as _peak_rss_mib
 
 #: The eight rows of Table 4.2: detector, GMS, the thesis's outlier filter (3.7).
 METHODS = {
@@ -187,11 +192,6 @@ def _rss_mib() -> float:
         return _peak_rss_mib()
 
 
-def _peak_rss_mib() -> float:
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / 2 ** 20 if sys.platform == "darwin" else peak / 1024  # bytes on macOS, KiB on Linux
-
-
 class _RssSampler:
     """Peak resident set of the process while a block runs, sampled every few milliseconds."""
 
@@ -249,22 +249,37 @@ def _errors(offset, task: str, X_WO_demo, X_WO_live) -> dict:
             "rotation_error_sym_deg": err.symmetric_rotation_deg}
 
 
+def _world_class(simulator: str):
+    from .sim import world_class
+    try:
+        return world_class(simulator)
+    except ValueError as e:
+        raise EvalError(str(e)) from None
+
+
 def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.ndarray],
               perturbation: Perturbation = Perturbation(),
-              bot_factory: Optional[Callable] = None) -> dict:
-    """Run one trial in a fresh world in this process and return its record.
+              bot_factory: Optional[Callable] = None, simulator: str = "process") -> dict:
+    """Run one trial in a fresh world and return its record.
 
     Never raises for the trial's own sake: a crash is a failure whose message names the error.
+
+    Parameters
+    ----------
+    simulator : {"process", "inline"}
+        Build the world in a child process (:class:`~litebot.sim.process.WorldProcess`) or in
+        this one (:class:`~litebot.sim.World`).
 
     Returns
     -------
     dict
-        ``{"trial": {...the fields of results.json...}, "peak_rss_mib": float,
-        "rss_increase_mib": float, "excluded": bool, "traceback": str or None}``.
+        ``{"trial": {...the fields of results.json...}, "peak_rss_mib": float (this process),
+        "rss_increase_mib": float, "simulator_peak_rss_mib": float (the world's process; NaN
+        inline), "excluded": bool, "traceback": str or None}``.
     """
-    from .sim import World
     from .sim.perturb import PerturbedRobot
-    from .sim.tasks import check
+
+    world_class = _world_class(simulator)
 
     t0 = time.perf_counter()
     record = {k: None for k in TRIAL_FIELDS}
@@ -277,7 +292,7 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     world = None
     with _RssSampler() as rss:
         try:
-            world = World.from_trial(trial, image_size=getattr(config, "image_size", 512),
+            world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),
                                      renderer=getattr(config, "renderer", "auto"),
                                      light_direction=perturbation.light)
             if not world.settle_report.get(trial.task, {}).get("on_table", True):
@@ -302,7 +317,7 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
                 record.update({k: got[k] for k in ("chosen_demo", "matches", "iterations", "align_seconds")})
                 record.update(_errors(offset, trial.task, demo_poses[chosen_task], X_WO_live))
                 if out["traceback"] is None:
-                    outcome = check(world, trial.task)
+                    outcome = world.check(trial.task)
                     record["success"] = bool(outcome)
                     record["failure"] = None if outcome else (outcome.message if not got["failure"]
                                                               else f"{got['failure']}; {outcome.message}")
@@ -315,18 +330,22 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
             if world is not None:
                 world.close()
     record["total_seconds"] = time.perf_counter() - t0
-    out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline))
+    sim_peak = getattr(world, "simulator_peak_rss_mib", None)
+    out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline),
+               simulator_peak_rss_mib=float("nan") if sim_peak is None else sim_peak)
     return _jsonable(out)
 
 
-def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES) -> Dict[str, np.ndarray]:
-    """True pose X_WO of each demonstration's object, from building its scene once."""
-    from .sim import World
+def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES,
+                      simulator: str = "process") -> Dict[str, np.ndarray]:
+    """True pose X_WO of each demonstration's object, from building its scene once (in a child
+    process by default, so that a ``--jobs 1`` sweep's own process never holds a world)."""
+    world_class = _world_class(simulator)
     suite = load_suite(demo_suite)
     poses = {}
     for trial in suite:
         if trial.task in tasks and trial.task not in poses:
-            with World.from_trial(trial, image_size=16, renderer="tiny") as world:
+            with world_class.from_trial(trial, image_size=16, renderer="tiny") as world:
                 poses[trial.task] = world.object_pose(trial.task)
     return poses
 
@@ -361,7 +380,13 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
         "align_seconds_mean": float(np.mean(align)) if align else float("nan"),
         "peak_rss_mib": max((x["peak_rss_mib"] for x in extras), default=float("nan")),
         "run_rss_increase_mib": max((x["rss_increase_mib"] for x in extras), default=float("nan")),
+        "simulator_peak_rss_mib": _nanmax(x.get("simulator_peak_rss_mib") for x in extras),
     }
+
+
+def _nanmax(values) -> float:
+    values = [v for v in values if _finite(v)]
+    return max(values) if values else float("nan")
 
 
 def _finite(x) -> bool:
@@ -373,7 +398,7 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def machine_info(jobs: int, backend: str) -> dict:
+def machine_info(jobs: int, backend: str, simulator: str = "process") -> dict:
     import joblib
 
     from .sim import api_version
@@ -381,7 +406,7 @@ def machine_info(jobs: int, backend: str) -> dict:
             "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
             "numpy": np.__version__, "joblib": joblib.__version__,
             "pybullet_api": api_version(),
-            "jobs": jobs, "backend": backend}
+            "jobs": jobs, "backend": backend, "simulator": simulator}
 
 
 def _dask_client(scheduler: Optional[str]):
@@ -402,10 +427,10 @@ def _parallel_context(backend: str, jobs: int, scheduler: Optional[str]):
     return None, parallel_config(backend="loky", n_jobs=jobs)
 
 
-def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit) -> dict:
+def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit, simulator="process") -> dict:
     return {"suite": suite.name, "suite_file": str(suite_path), "runs": [r.key for r in runs],
             "overrides": [_jsonable(r.overrides) for r in runs], "perturbation": perturbation.to_json(),
-            "trials": [t.id for t in suite.trials[:limit]]}
+            "trials": [t.id for t in suite.trials[:limit]], "simulator": simulator}
 
 
 def _prepare_out(out: Path, header: dict, resume: bool, force: bool) -> Dict[str, dict]:
@@ -442,7 +467,8 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
               resume: bool = False, force: bool = False, demos="data/demos",
               limit: Optional[int] = None, perturbation: Perturbation = Perturbation(),
               overrides: Optional[dict] = None, bot_factory: Optional[Callable] = None,
-              demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True) -> dict:
+              demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True,
+              simulator: str = "process") -> dict:
     """Run a suite for each preset (times each method) and write the results to ``out``.
 
     Parameters
@@ -478,6 +504,10 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         ``litebot.bot.LiteBot``. It must be picklable for workers.
     demo_poses : dict of str -> ndarray of shape (4, 4), optional
         :func:`demo_object_poses`, when already computed.
+    simulator : {"process", "inline"}
+        Each trial's world in a child process of the worker (LiteBot's peak RSS is then its
+        own, the simulator's is reported apart as ``simulator_peak_rss_mib``), or in the worker
+        itself (the thesis's setting: one figure for both).
 
     Returns
     -------
@@ -493,36 +523,38 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     overrides.setdefault("renderer", first.meta.renderer)
     runs = [RunSpec(p, m, overrides) for p in presets for m in (list(methods) or [None])]
     check_runs(runs)
+    _world_class(simulator)  # an unknown placement fails here, before anything runs
     for run in runs:
         make_config(run)  # a bad override fails here, before anything runs
     if limit is not None and limit < 1:
         raise EvalError(f"limit must be >= 1, got {limit}")
     trials = suite.trials[:limit]
     out = Path(out)
-    header = _sweep_header(suite, suite_path, runs, perturbation, limit)
+    header = _sweep_header(suite, suite_path, runs, perturbation, limit, simulator)
     done = _prepare_out(out, header, resume, force)
     client, context = _parallel_context(backend, jobs, scheduler)
     todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
     demos = str(demos)
     try:
         if todo:
-            poses = demo_poses if demo_poses is not None else demo_object_poses()
+            poses = demo_poses if demo_poses is not None else demo_object_poses(simulator=simulator)
             _run_todo(todo, out / "partial.jsonl", done, demos, poses, perturbation, bot_factory,
-                      context, progress)
+                      context, progress, simulator)
     finally:
         if client is not None:
             client.close()
-    results = assemble(suite.name, runs, trials, done, machine_info(jobs, backend), perturbation)
+    results = assemble(suite.name, runs, trials, done, machine_info(jobs, backend, simulator),
+                       perturbation)
     write_outputs(results, out)
     return results
 
 
 def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_factory, context,
-              progress) -> None:
+              progress, simulator="process") -> None:
     from tqdm.auto import tqdm
     with context, partial.open("a") as sink:
         parallel = Parallel(return_as="generator_unordered")
-        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory)
+        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, simulator)
                  for run, trial in todo)
         bar = tqdm(total=len(todo), desc="litebot eval", unit="trial", disable=not progress)
         try:
@@ -537,8 +569,8 @@ def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_f
             bar.close()
 
 
-def _run_keyed(run, trial, demos, poses, perturbation, bot_factory) -> dict:
-    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory)
+def _run_keyed(run, trial, demos, poses, perturbation, bot_factory, simulator="process") -> dict:
+    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory, simulator)
     rec["run"] = run.key
     return rec
 
@@ -588,8 +620,12 @@ def caption(results: dict) -> str:
     parts = []
     for run in results["runs"]:
         s = run["summary"]
+        sim = s.get("simulator_peak_rss_mib")
+        memory = (f"peak RSS {_fmt(s['peak_rss_mib'], '.0f')} MiB LiteBot's process"
+                  + (f", simulator's process {_fmt(sim, '.0f')} MiB" if _finite(sim)
+                     else " with the simulator in it"))
         parts.append(f"{run_label(run, results['runs'])}: {s['successes']}/{s['trials']} "
-                     f"({_fmt(100 * s['success_rate'], '.1f', '%')}), peak RSS {_fmt(s['peak_rss_mib'], '.0f')} MiB "
+                     f"({_fmt(100 * s['success_rate'], '.1f', '%')}), {memory} "
                      f"(run's own +{_fmt(s['run_rss_increase_mib'], '.0f')} MiB), live capture to aligned "
                      f"median {_fmt(s['align_seconds_median'], '.2f')} s"
                      + (f", {s['excluded']} excluded (fell off the table)" if s["excluded"] else ""))
@@ -716,6 +752,9 @@ def add_eval_parser(subparsers):
     p.add_argument("--mount-jitter", type=_jitter, default=(0.0, 0.0), metavar="MM,DEG",
                    help="camera mounting error: millimetres, degrees")
     p.add_argument("--seed", type=int, default=0, help="seed of the noise and jitter (default 0)")
+    p.add_argument("--simulator", default="process", choices=SIMULATORS,
+                   help="run each trial's world in its own process (default; LiteBot's memory is "
+                        "then measured apart from the simulator's) or inline in the worker")
     p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
                    help="override a Config field for every run (estimate.<field> for EstimateConfig)")
     p.add_argument("--out", required=True, help="output folder")
@@ -731,7 +770,8 @@ def cmd_eval(args) -> int:
         results = run_sweep(args.suite, args.out, presets=args.preset or ["default"], methods=args.methods,
                             jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
                             resume=args.resume, force=args.force, demos=args.demos, limit=args.limit,
-                            perturbation=perturbation, overrides=dict(args.set))
+                            perturbation=perturbation, overrides=dict(args.set),
+                            simulator=args.simulator)
     except KeyboardInterrupt:
         partial = Path(args.out) / "partial.jsonl"
         n = len(partial.read_text().splitlines()) if partial.exists() else 0

@@ -20,6 +20,9 @@ def test_run_writes_report_figures_and_gif(tmp_path, capsys):
     with Image.open(folder / "run.gif") as im:
         assert im.size == (240, 180) and 10 <= im.n_frames <= 60
     assert "task check (simulator): SUCCESS" in out
+    memory = report["memory"]
+    assert memory["simulator"] == "process" and memory["simulator_peak_rss_mib"] > 50
+    assert "MiB LiteBot's process" in out and "MiB the simulator's" in out
 
 
 def test_run_bad_arguments(capsys):

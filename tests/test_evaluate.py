@@ -94,10 +94,12 @@ def test_results_shape_and_files(real_sweep):
     assert PER_TASK_KEYS <= set(s["per_task"]["lego"])
     assert s["trials"] == 2 and s["successes"] == sum(t["success"] for t in run["trials"])
     assert 100 < s["peak_rss_mib"] < 4096 and s["run_rss_increase_mib"] > 0
+    assert 50 < s["simulator_peak_rss_mib"] < 4096
     for f in ("table.md", "table.csv", "success.png"):
         assert (out / f).stat().st_size > 0
     table = (out / "table.md").read_text()
     assert "| default: ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
+    assert "simulator's process" in table
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -105,6 +107,23 @@ def test_two_workers_give_the_same_results(real_sweep, tmp_path, poses):
     _, one = real_sweep
     two = run_sweep(SUITE, tmp_path / "jobs2", limit=2, jobs=2, demo_poses=poses, progress=False)
     assert evaluate.comparable(one) == evaluate.comparable(two)
+
+
+def test_simulator_inline_gives_the_same_trials_and_moves_the_memory(real_sweep, tmp_path, poses):
+    """The world in its own process (the default) or in LiteBot's: the same trials; the first
+    reports the simulator's memory apart, so LiteBot's own figure is smaller."""
+    _, split = real_sweep
+    inline = run_sweep(SUITE, tmp_path / "inline", limit=2, jobs=2, simulator="inline",
+                       demo_poses=poses, progress=False)
+    assert evaluate.comparable(split) == evaluate.comparable(inline)
+    assert split["machine"]["simulator"] == "process" and inline["machine"]["simulator"] == "inline"
+    s, i = split["runs"][0]["summary"], inline["runs"][0]["summary"]
+    assert s["simulator_peak_rss_mib"] > 50 and np.isnan(i["simulator_peak_rss_mib"])
+    # while a trial runs, an inline worker's memory grows by the world it builds (the EGL
+    # plugin alone maps ~140 MiB afresh); with the world in a child it grows by LiteBot's share
+    assert i["run_rss_increase_mib"] > s["run_rss_increase_mib"] + 50
+    with pytest.raises(EvalError, match="simulator placement"):
+        run_sweep(SUITE, tmp_path / "bad", limit=1, simulator="thread", progress=False)
 
 
 def test_resume_completes_a_partial_sweep(real_sweep, tmp_path, poses):

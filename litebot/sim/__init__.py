@@ -7,7 +7,22 @@
 from .panda import UnreachableError
 from .world import RendererError, World, start_pose
 
-__all__ = ["World", "UnreachableError", "RendererError", "start_pose", "api_version"]
+__all__ = ["World", "UnreachableError", "RendererError", "start_pose", "api_version",
+           "SIMULATORS", "world_class"]
+
+#: Where a simulated world runs: a process of its own (:mod:`litebot.sim.process`) or the caller's.
+SIMULATORS = ("process", "inline")
+
+
+def world_class(simulator: str = "process"):
+    """:class:`~litebot.sim.process.WorldProcess` for ``"process"``, :class:`World` for
+    ``"inline"``; both build a trial's scene with ``.from_trial(trial, **world_kwargs)``."""
+    if simulator not in SIMULATORS:
+        raise ValueError(f"unknown simulator placement {simulator!r}; choose one of {list(SIMULATORS)}")
+    if simulator == "process":
+        from .process import WorldProcess
+        return WorldProcess
+    return World
 
 
 def api_version():

@@ -54,6 +54,7 @@ class UnreachableError(RuntimeError):
     """
 
     def __init__(self, target, position_error, angle_error, why=""):
+        self._why = why
         self.target = np.asarray(target)
         self.position_error = float(position_error)
         self.angle_error = float(angle_error)
@@ -62,6 +63,9 @@ class UnreachableError(RuntimeError):
             f"end-effector pose at {where} m is out of reach: best residual "
             f"{self.position_error * 1000:.1f} mm, {np.rad2deg(self.angle_error):.2f} deg{why}. "
             "Move the target closer to the robot base (reach is about 0.85 m) or above the table.")
+
+    def __reduce__(self):  # picklable, so it crosses litebot.sim.process's pipe as itself
+        return type(self), (self.target, self.position_error, self.angle_error, self._why)
 
 
 def _load_panda(client: int, shapes: bool = True) -> int:

@@ -89,7 +89,27 @@ def _load_egl(client: int) -> bool:
     return plugin >= 0
 
 
-class World:
+class Closeable:
+    """``with`` support and a last-chance close on garbage collection, for anything with a
+    ``close()`` that is safe to call twice (:class:`World`, ``WorldProcess``)."""
+
+    def close(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class World(Closeable):
     """The thesis's scene in its own PyBullet client.
 
     Plane, ``table/table.urdf`` at ``[0.6, 0, -0.2]`` turned 90 degrees about z, the fixed-base
@@ -186,18 +206,6 @@ class World:
                 p.disconnect(self.client)
         self.client = None
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def __del__(self):
-        try:
-            self.close()
-        except Exception:
-            pass
-
     # -- scene -------------------------------------------------------------------------------
     @classmethod
     def from_trial(cls, trial: Trial = DEFAULT_TRIAL, settle_s: float = 2.0, **kwargs) -> "World":
@@ -264,6 +272,12 @@ class World:
         pos, quat = p.getBasePositionAndOrientation(self.objects[name].bodies[index],
                                                     physicsClientId=self.client)
         return pose_to_matrix(pos, quat)
+
+    def check(self, task: str):
+        """The task's success check (:func:`litebot.sim.tasks.check`): ground truth, for
+        evaluation only. :class:`~litebot.sim.process.WorldProcess` has the same method."""
+        from .tasks import check
+        return check(self, task)
 
     # -- the robot protocol ------------------------------------------------------------------
     def ee_pose(self) -> np.ndarray:

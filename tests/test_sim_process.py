@@ -1,0 +1,92 @@
+"""The simulated robot in its own process: the same world, the same answers, errors that keep their
+type, a child that is gone when closed, and the memory that moves out of the caller's process."""
+
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from litebot.robot import Observation, Robot
+from litebot.scenes import DEFAULT_TRIAL
+from litebot.sim import RendererError, UnreachableError, World, start_pose
+from litebot.sim.process import SimProcessError, WorldProcess
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """The default trial built twice: in a child process and inline."""
+    with WorldProcess(DEFAULT_TRIAL, image_size=96) as remote, \
+            World.from_trial(DEFAULT_TRIAL, image_size=96) as local:
+        yield remote, local
+
+
+def test_it_is_a_robot_in_another_process(pair):
+    remote, _ = pair
+    assert isinstance(remote, Robot)
+    assert remote.pid is not None and remote.pid != os.getpid()
+    assert remote.renderer in ("egl", "tiny") and remote.camera.width == 96
+
+
+def test_answers_match_the_inline_world(pair):
+    remote, local = pair
+    assert remote.settle_report == local.settle_report
+    np.testing.assert_allclose(remote.object_pose("mug"), local.object_pose("mug"), atol=1e-9)
+    X = start_pose([0.5, 0.0], height=0.62)
+    remote.move_to(X)
+    local.move_to(X)
+    np.testing.assert_allclose(remote.ee_pose(), local.ee_pose(), atol=1e-9)
+    np.testing.assert_allclose(remote.camera_pose(), local.camera_pose(), atol=1e-9)
+    a, b = remote.capture(), local.capture()
+    assert isinstance(a, Observation) and a.renderer == b.renderer
+    np.testing.assert_array_equal(a.depth, b.depth)
+    np.testing.assert_array_equal(a.segmentation, b.segmentation)
+    np.testing.assert_array_equal(a.rgb, b.rgb)
+    remote.close_gripper()
+    assert remote.gripper_closed
+    remote.open_gripper()
+    assert not remote.gripper_closed
+
+
+def test_errors_cross_the_pipe_as_themselves(pair):
+    remote, _ = pair
+    X = start_pose([0.5, 0.0])
+    X[:3, 3] = [3.0, 0.0, 0.5]
+    with pytest.raises(UnreachableError, match="out of reach") as err:
+        remote.move_to(X)
+    assert err.value.position_error > 1.0
+    with pytest.raises(KeyError, match="no object 'teapot'"):
+        remote.object_pose("teapot")
+
+
+def test_task_check_runs_in_the_simulator(pair):
+    remote, _ = pair
+    outcome = remote.check("mug")
+    assert not outcome and "not held" in outcome.message  # nothing picked it up
+
+
+def test_a_world_that_cannot_be_built_raises_its_own_error():
+    with pytest.raises(RendererError, match="renderer must be one of"):
+        WorldProcess(DEFAULT_TRIAL, renderer="raytracer", image_size=32)
+
+
+def test_a_dead_child_is_a_named_error_and_close_is_safe():
+    robot = WorldProcess(DEFAULT_TRIAL, image_size=32, renderer="tiny")
+    os.kill(robot.pid, signal.SIGKILL)
+    with pytest.raises(SimProcessError, match="ended during 'capture'"):
+        robot.capture()
+    robot.close()
+    robot.close()
+    with pytest.raises(SimProcessError, match="closed"):
+        robot.ee_pose()
+
+
+def test_memory_is_reported_and_the_child_is_gone_after_close():
+    with WorldProcess(DEFAULT_TRIAL, image_size=64) as robot:
+        robot.capture()
+        pid, live = robot.pid, robot.peak_rss_mib()
+    # a world with its robot, table and objects holds well over 50 MiB (measured ~150 tiny, ~500 EGL)
+    assert live > 50 and robot.simulator_peak_rss_mib >= live
+    assert robot.pid is None
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
