@@ -132,6 +132,13 @@ class ResourceRow:
     align_seconds_mean: float
     thesis_peak_rss_mib: float
     thesis_align_seconds_mean: float
+    simulator_peak_rss_mib: float = float("nan")
+
+    @property
+    def total_peak_rss_mib(self) -> float:
+        """LiteBot's and the simulator's peaks together: what the thesis's one process held."""
+        return self.peak_rss_mib + (0.0 if math.isnan(self.simulator_peak_rss_mib)
+                                    else self.simulator_peak_rss_mib)
 
 
 def resources_comparison(results: dict, thesis: Optional[dict] = None) -> List[ResourceRow]:
@@ -139,8 +146,10 @@ def resources_comparison(results: dict, thesis: Optional[dict] = None) -> List[R
 
     A run with ``retrieval="fixed"`` (the thesis preset without ViT weights) is set against 4.3's
     874 MiB (demonstration named by hand); any other against 6.58 GiB (the peak with the ViT). The
-    thesis's figures include the simulator, so compare them with ``peak_rss_mib`` (the whole
-    worker), not with the run's own increase. Time: 4.3's 6.11 s mean from live image to aligned.
+    thesis's figures include the simulator, which ran in its one process; our sweeps run the
+    simulator in a process of its own by default, so ``peak_rss_mib`` is LiteBot's process alone,
+    ``simulator_peak_rss_mib`` the simulator's, and the sum (:attr:`ResourceRow.total_peak_rss_mib`)
+    the like-for-like figure. Time: 4.3's 6.11 s mean from live image to aligned.
     """
     thesis = thesis or thesis_table()
     mem, secs = thesis["memory"], thesis["time"]["align_seconds_mean"]
@@ -151,16 +160,22 @@ def resources_comparison(results: dict, thesis: Optional[dict] = None) -> List[R
         rows.append(ResourceRow(run_label(r, results["runs"]), s["peak_rss_mib"], s["run_rss_increase_mib"],
                                 s["align_seconds_mean"],
                                 mem["peak_rss_mib_fixed_demo"] if fixed else 1024 * mem["peak_rss_gib_with_vit"],
-                                secs))
+                                secs, s.get("simulator_peak_rss_mib", float("nan"))))
     return rows
 
 
 def resources_markdown(rows: Sequence[ResourceRow]) -> str:
     """The 4.3 comparison as a markdown table."""
-    lines = ["| run | peak RSS (MiB) | run's own (MiB) | thesis peak (MiB) | live to aligned, mean (s) "
-             "| thesis (s) |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r.run} | {r.peak_rss_mib:.0f} | +{r.run_rss_increase_mib:.0f} | {r.thesis_peak_rss_mib:.0f} "
-              f"| {r.align_seconds_mean:.2f} | {r.thesis_align_seconds_mean:.2f} |" for r in rows]
+    def mib(x):
+        return "-" if math.isnan(x) else f"{x:.0f}"
+
+    lines = ["| run | LiteBot's process, peak RSS (MiB) | run's own (MiB) | simulator's process (MiB) "
+             "| both (MiB) | thesis peak, both (MiB) | live to aligned, mean (s) | thesis (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r.run} | {mib(r.peak_rss_mib)} | +{mib(r.run_rss_increase_mib)} "
+              f"| {mib(r.simulator_peak_rss_mib)} | {mib(r.total_peak_rss_mib)} "
+              f"| {r.thesis_peak_rss_mib:.0f} | {r.align_seconds_mean:.2f} "
+              f"| {r.thesis_align_seconds_mean:.2f} |" for r in rows]
     return "\n".join(lines) + "\n"
 
 

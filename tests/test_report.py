@@ -65,6 +65,16 @@ def test_resources_compare_fixed_retrieval_with_874_mib():
     assert "| 874 |" in report.resources_markdown([fixed])
 
 
+def test_resources_add_the_simulators_process_when_it_ran_apart():
+    split = _fake_results()
+    split["runs"][0]["summary"]["simulator_peak_rss_mib"] = 450.0
+    (row,) = report.resources_comparison(split)
+    assert row.total_peak_rss_mib == 1050.0
+    assert "| 600 | +30 | 450 | 1050 |" in report.resources_markdown([row])
+    (inline,) = report.resources_comparison(_fake_results())  # an older results.json: one process
+    assert inline.total_peak_rss_mib == 600.0 and "| 600 | +30 | - | 600 |" in report.resources_markdown([inline])
+
+
 def test_perturbation_for_each_knob_and_its_axis():
     assert report.perturbation_for("rgb_noise", 8) == Perturbation(rgb_noise=8.0)
     assert report.perturbation_for("mount_jitter", (2, 0.2), seed=3) == Perturbation(mount_mm=2, mount_deg=0.2, seed=3)
