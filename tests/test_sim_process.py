@@ -42,10 +42,22 @@ def test_answers_match_the_inline_world(pair):
     np.testing.assert_array_equal(a.depth, b.depth)
     np.testing.assert_array_equal(a.segmentation, b.segmentation)
     np.testing.assert_array_equal(a.rgb, b.rgb)
-    remote.close_gripper()
-    assert remote.gripper_closed
-    remote.open_gripper()
-    assert not remote.gripper_closed
+    for robot in (remote, local):  # both, so the two scenes stay alike for the next tests
+        robot.close_gripper()
+        assert robot.gripper_closed
+        robot.open_gripper()
+        assert not robot.gripper_closed
+
+
+def test_frames_larger_than_the_shared_buffer_still_arrive(pair):
+    """Wrist frames come through shared memory sized for the wrist camera; a larger picture
+    (the shoulder view) falls back to the socket and arrives the same."""
+    remote, local = pair
+    X_WV, camera = local.shoulder_camera((200, 150))
+    a, b = remote.render(X_WV, camera), local.render(X_WV, camera)
+    assert a.rgb.shape == (150, 200, 3)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    np.testing.assert_array_equal(remote.shoulder_view((200, 150)), local.shoulder_view((200, 150)))
 
 
 def test_errors_cross_the_pipe_as_themselves(pair):

@@ -24,6 +24,8 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
+import mmap
 import os
 import resource
 import secrets
@@ -35,6 +37,7 @@ import time
 import traceback
 from multiprocessing.connection import Client, Listener
 from pathlib import Path
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -70,6 +73,34 @@ def _accept(listener, proc, timeout_s: float):
     raise SimProcessError(f"the simulator process did not connect within {timeout_s:.0f} s")
 
 
+#: The arrays of an Observation that travel through the shared frame buffer, not the socket.
+_FRAME_FIELDS = ("rgb", "depth", "segmentation")
+
+
+def _frame_bytes(width: int, height: int) -> int:
+    return width * height * (3 + 4 + 4)  # rgb uint8, depth float32, segmentation int32
+
+
+def _pack(obs: Observation, buf) -> tuple:
+    """Write ``obs``'s images into ``buf``; return the observation without them and their layout
+    (field, offset, shape, dtype), or ``(obs, None)`` when they do not fit."""
+    arrays = [(f, getattr(obs, f)) for f in _FRAME_FIELDS if getattr(obs, f) is not None]
+    if buf is None or sum(a.nbytes for _, a in arrays) > len(buf):
+        return obs, None
+    layout, offset = [], 0
+    for name, a in arrays:
+        np.frombuffer(buf, a.dtype, a.size, offset).reshape(a.shape)[...] = a
+        layout.append((name, offset, a.shape, a.dtype.str))
+        offset += a.nbytes
+    return replace(obs, **{name: None for name, _ in arrays}), layout
+
+
+def _unpack(obs: Observation, layout, buf) -> Observation:
+    """The observation with its images copied out of ``buf`` (the next frame overwrites it)."""
+    return replace(obs, **{name: np.frombuffer(buf, np.dtype(dt), int(np.prod(shape)), offset)
+                           .reshape(shape).copy() for name, offset, shape, dt in layout})
+
+
 def _serve(conn) -> None:
     """The child's loop: build the world, then answer ``(method, args, kwargs)`` until ``close``."""
     from .world import World
@@ -84,7 +115,15 @@ def _serve(conn) -> None:
     conn.send(("ready", {"renderer": world.renderer, "camera": world.camera,
                          "settle_report": world.settle_report, "rest_heights": world.rest_heights,
                          "time_step": world.time_step, "object_names": list(world.objects)}))
-    extra = {"peak_rss_mib": peak_rss_mib,
+    frames = None
+
+    def attach(path: str) -> int:
+        nonlocal frames
+        with open(path, "r+b") as f:
+            frames = mmap.mmap(f.fileno(), 0)
+        return len(frames)
+
+    extra = {"peak_rss_mib": peak_rss_mib, "attach_frames": attach,
              "gripper_closed": lambda: world.gripper_closed}
     try:
         while True:
@@ -97,12 +136,22 @@ def _serve(conn) -> None:
                 break
             try:
                 fn = extra.get(name) or getattr(world, name)
-                conn.send(("ok", fn(*args, **kwargs)))
+                result = fn(*args, **kwargs)
+                if isinstance(result, Observation):
+                    # ~3 MB of images a 512 px frame: through shared memory, not the socket
+                    # (measured: the socket added ~13 ms a capture, as much as a quarter of a render)
+                    stub, layout = _pack(result, frames)
+                    if layout is not None:
+                        conn.send(("frame", (stub, layout)))
+                        continue
+                conn.send(("ok", result))
             except BaseException as e:  # noqa: BLE001 - crosses the pipe, raised in the parent
                 conn.send(("error", _portable(e)))
     finally:
         world.close()
         conn.close()
+        if frames is not None:
+            frames.close()
 
 
 def _portable(e: BaseException) -> BaseException:
@@ -184,6 +233,25 @@ class WorldProcess(Closeable):
             raise payload
         for name, value in payload.items():
             setattr(self, name, value)
+        self._frames = self._frames_path = None
+        try:
+            self._open_frames(_frame_bytes(self.camera.width, self.camera.height))
+        except BaseException:
+            self.close()
+            raise
+
+    def _open_frames(self, size: int) -> None:
+        """A file in shared memory (``/dev/shm`` where there is one) both processes map."""
+        folder = "/dev/shm" if os.path.isdir("/dev/shm") else None
+        fd, self._frames_path = tempfile.mkstemp(prefix="litebot-frames-", dir=folder)
+        try:
+            os.ftruncate(fd, size)
+            self._frames = mmap.mmap(fd, size)
+        finally:
+            os.close(fd)
+        self._call("attach_frames", self._frames_path)
+        os.unlink(self._frames_path)  # both have it mapped: nothing is left behind, even on a kill
+        self._frames_path = None
 
     @classmethod
     def from_trial(cls, trial: Trial = DEFAULT_TRIAL, settle_s: float = 2.0,
@@ -212,9 +280,18 @@ class WorldProcess(Closeable):
         status, payload = self._receive(name)
         if status == "error":
             raise payload
+        if status == "frame":
+            return _unpack(*payload, self._frames)
         return payload
 
     def _reap(self) -> None:
+        if getattr(self, "_frames", None) is not None:
+            self._frames.close()
+            self._frames = None
+        if getattr(self, "_frames_path", None):
+            with contextlib.suppress(OSError):
+                os.unlink(self._frames_path)
+            self._frames_path = None
         if self._conn is not None:
             self._conn.close()
             self._conn = None
