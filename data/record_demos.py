@@ -82,12 +82,13 @@ RECIPES = {
 }
 
 
-def record(task: str, trial, renderer: str, image_size: int, pictures: Path | None = None):
+def record(task: str, trial, renderer: str, image_size: int, pictures: Path | None = None,
+           table: str = "wood"):
     """Record one recipe in a fresh demo scene; return the Demonstration."""
     from litebot.sim import World, start_pose
 
     recipe = RECIPES[task]
-    with World.from_trial(trial, image_size=image_size, renderer=renderer) as world:
+    with World.from_trial(trial, image_size=image_size, renderer=renderer, table=table) as world:
         recorder = Recorder(world)
         x, y, height, yaw_deg = recipe["start"]
         if not recorder.go_to(start_pose((x, y), height, np.radians(yaw_deg))):
@@ -99,7 +100,8 @@ def record(task: str, trial, renderer: str, image_size: int, pictures: Path | No
         notes = (f"{recipe['notes']} Start pose: wrist camera axis through table point ({x}, {y}) m, "
                  f"end effector at z = {height} m, yaw {yaw_deg} deg. Recorded by data/record_demos.py "
                  f"in scene {trial.id!r} of data/suites/demos.json.")
-        extra = {"trial": trial.to_json(), "recipe": recipe["presses"], "start": list(recipe["start"])}
+        extra = {"trial": trial.to_json(), "recipe": recipe["presses"], "start": list(recipe["start"]),
+                 "table": table}
         return recorder.finish(task, task, notes=notes, extra=extra)
 
 
@@ -111,12 +113,12 @@ def _pictures(world, folder: Path, stem: str) -> None:
     Image.fromarray(world.shoulder_view()).save(folder / f"{stem}_shoulder.png")
 
 
-def check_replay(demo, trial, renderer: str) -> str:
+def check_replay(demo, trial, renderer: str, table: str = "wood") -> str:
     """Replay the saved demonstration in a fresh copy of its scene and run the task's check."""
     from litebot.sim import World
     from litebot.sim.tasks import check, rest_height
 
-    with World.from_trial(trial, image_size=64, renderer=renderer) as world:
+    with World.from_trial(trial, image_size=64, renderer=renderer, table=table) as world:
         rest_height(world, demo.task)  # the check measures the lift from here
         replay(demo, world)
         outcome = check(world, demo.task)
@@ -133,17 +135,19 @@ def main(argv=None) -> int:
     parser.add_argument("--pictures", type=Path, default=None,
                         help="save wrist and shoulder pictures at each keyframe here")
     parser.add_argument("--no-check", action="store_true", help="skip the replay check")
+    parser.add_argument("--table", default="wood", choices=("wood", "grey"),
+                        help="the table's look: wood texture (default) or flat grey as in the thesis")
     args = parser.parse_args(argv)
     suite = load_suite(args.suite)
     failed = 0
     for task in args.only or list(RECIPES):
         t0 = time.perf_counter()
         trial = suite[f"{task}-demo"]
-        demo = record(task, trial, args.renderer, args.size, args.pictures)
+        demo = record(task, trial, args.renderer, args.size, args.pictures, args.table)
         folder = save(demo, args.out / task)
         line = f"{task:7s} K={len(demo)} {demo.meta.renderer} {demo.meta.image_size[0]}x{demo.meta.image_size[1]}"
         if not args.no_check:
-            verdict = check_replay(load(folder), trial, args.renderer)
+            verdict = check_replay(load(folder), trial, args.renderer, args.table)
             failed += verdict.startswith("FAIL")
             line += f"  replay: {verdict}"
         print(f"{line}  ({time.perf_counter() - t0:.1f} s) -> {folder}", flush=True)

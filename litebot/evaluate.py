@@ -259,7 +259,8 @@ def _world_class(simulator: str):
 
 def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.ndarray],
               perturbation: Perturbation = Perturbation(),
-              bot_factory: Optional[Callable] = None, simulator: str = "process") -> dict:
+              bot_factory: Optional[Callable] = None, simulator: str = "process",
+              table: str = "wood") -> dict:
     """Run one trial in a fresh world and return its record.
 
     Never raises for the trial's own sake: a crash is a failure whose message names the error.
@@ -269,6 +270,9 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     simulator : {"process", "inline"}
         Build the world in a child process (:class:`~litebot.sim.process.WorldProcess`) or in
         this one (:class:`~litebot.sim.World`).
+    table : {"wood", "grey"}
+        The table's look (``World(table=...)``): its wood texture, or flat grey as in the
+        thesis's images.
 
     Returns
     -------
@@ -294,7 +298,7 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
         try:
             world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),
                                      renderer=getattr(config, "renderer", "auto"),
-                                     light_direction=perturbation.light)
+                                     light_direction=perturbation.light, table=table)
             if not world.settle_report.get(trial.task, {}).get("on_table", True):
                 record["failure"] = FELL_OFF
                 out["excluded"] = True
@@ -427,10 +431,11 @@ def _parallel_context(backend: str, jobs: int, scheduler: Optional[str]):
     return None, parallel_config(backend="loky", n_jobs=jobs)
 
 
-def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit, simulator="process") -> dict:
+def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit, simulator="process",
+                  table="wood") -> dict:
     return {"suite": suite.name, "suite_file": str(suite_path), "runs": [r.key for r in runs],
             "overrides": [_jsonable(r.overrides) for r in runs], "perturbation": perturbation.to_json(),
-            "trials": [t.id for t in suite.trials[:limit]], "simulator": simulator}
+            "trials": [t.id for t in suite.trials[:limit]], "simulator": simulator, "table": table}
 
 
 def _prepare_out(out: Path, header: dict, resume: bool, force: bool) -> Dict[str, dict]:
@@ -468,7 +473,7 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
               limit: Optional[int] = None, perturbation: Perturbation = Perturbation(),
               overrides: Optional[dict] = None, bot_factory: Optional[Callable] = None,
               demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True,
-              simulator: str = "process") -> dict:
+              simulator: str = "process", table: Optional[str] = None) -> dict:
     """Run a suite for each preset (times each method) and write the results to ``out``.
 
     Parameters
@@ -508,6 +513,9 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         Each trial's world in a child process of the worker (LiteBot's peak RSS is then its
         own, the simulator's is reported apart as ``simulator_peak_rss_mib``), or in the worker
         itself (the thesis's setting: one figure for both).
+    table : {"wood", "grey"}, optional
+        The table's look in every trial; by default the corpus's (``meta.extra["table"]``, which
+        ``data/record_demos.py --table`` writes; wood when absent).
 
     Returns
     -------
@@ -521,6 +529,9 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     first = next(iter(corpus))
     overrides.setdefault("image_size", int(first.meta.image_size[0]))
     overrides.setdefault("renderer", first.meta.renderer)
+    table = table or first.meta.extra.get("table", "wood")
+    if table not in ("wood", "grey"):
+        raise EvalError(f"table must be 'wood' or 'grey', got {table!r}")
     runs = [RunSpec(p, m, overrides) for p in presets for m in (list(methods) or [None])]
     check_runs(runs)
     _world_class(simulator)  # an unknown placement fails here, before anything runs
@@ -530,7 +541,7 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         raise EvalError(f"limit must be >= 1, got {limit}")
     trials = suite.trials[:limit]
     out = Path(out)
-    header = _sweep_header(suite, suite_path, runs, perturbation, limit, simulator)
+    header = _sweep_header(suite, suite_path, runs, perturbation, limit, simulator, table)
     done = _prepare_out(out, header, resume, force)
     client, context = _parallel_context(backend, jobs, scheduler)
     todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
@@ -539,22 +550,22 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         if todo:
             poses = demo_poses if demo_poses is not None else demo_object_poses(simulator=simulator)
             _run_todo(todo, out / "partial.jsonl", done, demos, poses, perturbation, bot_factory,
-                      context, progress, simulator)
+                      context, progress, (simulator, table))
     finally:
         if client is not None:
             client.close()
-    results = assemble(suite.name, runs, trials, done, machine_info(jobs, backend, simulator),
-                       perturbation)
+    results = assemble(suite.name, runs, trials, done,
+                       {**machine_info(jobs, backend, simulator), "table": table}, perturbation)
     write_outputs(results, out)
     return results
 
 
 def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_factory, context,
-              progress, simulator="process") -> None:
+              progress, world=("process", "wood")) -> None:
     from tqdm.auto import tqdm
     with context, partial.open("a") as sink:
         parallel = Parallel(return_as="generator_unordered")
-        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, simulator)
+        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, *world)
                  for run, trial in todo)
         bar = tqdm(total=len(todo), desc="litebot eval", unit="trial", disable=not progress)
         try:
@@ -569,8 +580,9 @@ def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_f
             bar.close()
 
 
-def _run_keyed(run, trial, demos, poses, perturbation, bot_factory, simulator="process") -> dict:
-    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory, simulator)
+def _run_keyed(run, trial, demos, poses, perturbation, bot_factory, simulator="process",
+               table="wood") -> dict:
+    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory, simulator, table)
     rec["run"] = run.key
     return rec
 
@@ -755,6 +767,8 @@ def add_eval_parser(subparsers):
     p.add_argument("--simulator", default="process", choices=SIMULATORS,
                    help="run each trial's world in its own process (default; LiteBot's memory is "
                         "then measured apart from the simulator's) or inline in the worker")
+    p.add_argument("--table", default=None, choices=("wood", "grey"),
+                   help="the table's look in every trial (default: the corpus's, else wood)")
     p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
                    help="override a Config field for every run (estimate.<field> for EstimateConfig)")
     p.add_argument("--out", required=True, help="output folder")
@@ -771,7 +785,7 @@ def cmd_eval(args) -> int:
                             jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
                             resume=args.resume, force=args.force, demos=args.demos, limit=args.limit,
                             perturbation=perturbation, overrides=dict(args.set),
-                            simulator=args.simulator)
+                            simulator=args.simulator, table=args.table)
     except KeyboardInterrupt:
         partial = Path(args.out) / "partial.jsonl"
         n = len(partial.read_text().splitlines()) if partial.exists() else 0

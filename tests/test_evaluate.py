@@ -100,6 +100,7 @@ def test_results_shape_and_files(real_sweep):
     table = (out / "table.md").read_text()
     assert "| default: ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
     assert "simulator's process" in table
+    assert on_disk["machine"]["table"] == "wood"  # the corpus's: data/demos has the wood table
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -181,7 +182,9 @@ def test_bad_inputs_fail_before_anything_runs(tmp_path):
         run_sweep(SUITE, tmp_path / "b", presets=["fast"], progress=False)
     with pytest.raises(EvalError, match=r"unknown method 'surf'.*orb\+gms\+filter"):
         run_sweep(SUITE, tmp_path / "c", methods=["surf"], progress=False)
-    assert not any((tmp_path / d).exists() for d in "abc")
+    with pytest.raises(EvalError, match=r"table must be 'wood' or 'grey', got 'marble'"):
+        run_sweep(SUITE, tmp_path / "e", table="marble", progress=False)
+    assert not any((tmp_path / d).exists() for d in "abce")
     assert evaluate.main(["--suite", SUITE, "--preset", "fast", "--out", str(tmp_path / "d")]) == 2
 
 

@@ -194,3 +194,23 @@ def test_from_trial_warms_the_renderer_up(monkeypatch):
     with scene("mug", [0.5, 0.0], 0.0, image_size=256) as w:
         expected = [64, 64] if w.renderer == "egl" else []
         assert frames == expected
+
+
+@pytest.mark.parametrize("renderer", ["egl", "tiny"])
+def test_grey_table_is_flat_grey_and_wood_is_not(renderer):
+    """``table="grey"`` draws the thesis's untextured grey table in both renderers (changing the
+    texture of the loaded table instead left EGL drawing no table top at all)."""
+    from litebot.scenes import DEFAULT_TRIAL
+
+    def table_pixels(table):
+        with World.from_trial(DEFAULT_TRIAL, image_size=128, renderer=renderer, table=table) as w:
+            w.move_to(start_pose([0.5, 0.0], height=0.62))
+            obs = w.capture()
+            return obs.rgb[obs.segmentation == w.table].astype(float)
+
+    grey, wood = table_pixels("grey"), table_pixels("wood")
+    assert len(grey) > 0.5 * 128 * 128  # the table fills most of the view
+    spread = np.abs(grey - grey.mean(axis=1, keepdims=True)).max(axis=1)  # colourless: r = g = b
+    assert np.median(spread) <= 2 and np.percentile(grey.mean(axis=1), 90) < 200
+    wood_spread = np.abs(wood - wood.mean(axis=1, keepdims=True)).max(axis=1)
+    assert np.median(wood_spread) > 10  # the wood texture is brown

@@ -29,7 +29,6 @@ from .panda import Panda
 
 TABLE_POSITION = [0.6, 0.0, -0.2]
 TABLE_TOP_Z = 0.426  # metres: where objects rest (measured from the table's AABB)
-TABLE_GREY = [0.6, 0.6, 0.6, 1.0]
 
 # The wrist camera in the hand frame H: 6 cm along the hand's x, 3 cm below its flange plane,
 # looking along the gripper (+z of H). Its origin must stay >= 1 cm off the planes of the hand's
@@ -176,14 +175,10 @@ class World(Closeable):
         self.time_step = time_step
         self.light_direction = None if light_direction is None else [float(x) for x in light_direction]
         self.plane = p.loadURDF("plane.urdf", physicsClientId=self.client)
-        self.table = p.loadURDF("table/table.urdf", TABLE_POSITION,
-                                list(euler_xyz_to_quat([0.0, 0.0, np.pi / 2])), useFixedBase=True,
-                                physicsClientId=self.client)
+        self.table = p.loadURDF("table/table.urdf" if table == "wood" else _grey_table_urdf(),
+                                TABLE_POSITION, list(euler_xyz_to_quat([0.0, 0.0, np.pi / 2])),
+                                useFixedBase=True, physicsClientId=self.client)
         self.table_style = table
-        if table == "grey":
-            for link in range(-1, p.getNumJoints(self.table, physicsClientId=self.client)):
-                p.changeVisualShape(self.table, link, textureUniqueId=-1, rgbaColor=TABLE_GREY,
-                                    physicsClientId=self.client)
         self.robot = Panda(self.client)
         # The arm stands at the table's edge, its shoulder below the table top: the thesis's layout.
         # Its base and first links would otherwise scrape the edge and stall joint 1 (seen with the
@@ -369,6 +364,38 @@ class World(Closeable):
     def shoulder_view(self, size=(480, 360)) -> np.ndarray:
         """An over-the-shoulder picture of the scene, rgb (H, W, 3) uint8, for figures and GIFs."""
         return self.render(*self.shoulder_camera(size)).rgb
+
+
+#: Colour of the grey table (``World(table="grey")``), as in the thesis's images.
+TABLE_GREY = (0.6, 0.6, 0.6, 1.0)
+
+
+def _grey_table_urdf() -> str:
+    """PyBullet's table with its wood texture taken out of the material and its colour set to
+    :data:`TABLE_GREY`, written once to a temporary folder; returns the URDF's path.
+
+    Changing the loaded table's texture with ``changeVisualShape`` does not do it: the EGL
+    renderer then draws no table top at all (seen: the floor's checkerboard instead).
+    """
+    import tempfile
+    from pathlib import Path
+
+    source = Path(pybullet_data.getDataPath()) / "table"
+    grey = " ".join(f"{c:g}" for c in TABLE_GREY)
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    folder = Path(tempfile.gettempdir()) / f"litebot-grey-table-{uid}-{grey.replace(' ', '_')}"
+    urdf = folder / "table.urdf"
+    if not urdf.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        mtl = "".join(line for line in (source / "table.mtl").read_text().splitlines(True)
+                      if not line.strip().startswith("map_"))
+        for name, text in (("table.mtl", mtl), ("table.obj", (source / "table.obj").read_text()),
+                           ("table.urdf", (source / "table.urdf").read_text()
+                            .replace('rgba="1 1 1 1"', f'rgba="{grey}"'))):
+            tmp = folder / f"{name}.{os.getpid()}.tmp"
+            tmp.write_text(text)
+            os.replace(tmp, folder / name)  # concurrent workers never see half a file
+    return str(urdf)
 
 
 def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
