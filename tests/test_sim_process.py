@@ -102,3 +102,16 @@ def test_memory_is_reported_and_the_child_is_gone_after_close():
     assert robot.pid is None
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)
+
+
+def test_the_simulators_peak_is_its_own_not_its_parents():
+    """Linux carries getrusage's ru_maxrss across fork and exec; the figure must not."""
+    from litebot.sim.process import peak_rss_mib
+
+    ballast = np.ones(400 * 2 ** 20 // 8)  # 400 MiB held by this process while the child starts
+    with WorldProcess(DEFAULT_TRIAL, image_size=32, renderer="tiny") as robot:
+        robot.capture()
+    assert peak_rss_mib() > 400
+    # a TinyRenderer world holds ~150-200 MiB (measured), far less than the 400 MiB parent
+    assert robot.simulator_peak_rss_mib < 350, robot.simulator_peak_rss_mib
+    del ballast

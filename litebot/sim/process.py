@@ -52,7 +52,21 @@ class SimProcessError(RuntimeError):
 
 
 def peak_rss_mib() -> float:
-    """This process's peak resident set so far, MiB (``getrusage``)."""
+    """This process's peak resident set so far, MiB.
+
+    Linux: ``VmHWM`` of /proc/self/status, the high-water mark of the current program image.
+    Not ``getrusage``'s ``ru_maxrss``: Linux carries that across fork and exec, so a freshly
+    started simulator (or joblib worker) would report its parent's size at the fork as its own
+    (seen: a 60 MiB simulator reporting the 480 MiB of the process that started it). Elsewhere
+    ``ru_maxrss``.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024  # kB
+    except OSError:
+        pass
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / 2 ** 20 if sys.platform == "darwin" else peak / 1024  # bytes on macOS, KiB on Linux
 
