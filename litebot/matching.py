@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -235,6 +236,11 @@ def gms(matches: Matches, shape_live=None, shape_demo=None, with_rotation: bool 
         with_scale: bool = False, threshold_factor: float = 6.0) -> np.ndarray:
     """Grid-based Motion Statistics (Bian et al. 2017; thesis 3.7.2) on the surviving candidates.
 
+    The same verdicts as OpenCV's ``cv2.xfeatures2d.matchGMS`` (the test suite compares them on
+    thousands of random match sets), computed by :func:`gms_inliers` over the matches alone:
+    OpenCV's fills and scans a 400 x 400 cell table per grid shift and rotation, about 2 ms for a
+    hundred matches with rotation; this takes about a quarter of that.
+
     Parameters
     ----------
     matches : Matches
@@ -260,15 +266,123 @@ def gms(matches: Matches, shape_live=None, shape_demo=None, with_rotation: bool 
     mask = np.zeros(len(before), bool)
     if len(idx) == 0:
         return mask
-    kp_live = cv2.KeyPoint.convert((matches.uv_live[idx] - 0.5).astype(np.float32))
-    kp_demo = cv2.KeyPoint.convert((matches.uv_demo[idx] - 0.5).astype(np.float32))
-    # matchGMS takes DMatch objects; candidate i pairs keypoint i with keypoint i.
-    dm = [cv2.DMatch(i, i, float(d)) for i, d in enumerate(matches.distance[idx])]
-    kept = cv2.xfeatures2d.matchGMS(size_live, size_demo, kp_live, kp_demo, dm,
-                                    withRotation=with_rotation, withScale=with_scale,
-                                    thresholdFactor=threshold_factor)
-    mask[idx[[m.queryIdx for m in kept]]] = True
+    mask[idx] = gms_inliers(matches.uv_live[idx] - 0.5, matches.uv_demo[idx] - 0.5, size_live,
+                            size_demo, with_rotation, with_scale, threshold_factor)
     return mask
+
+
+#: GMS's grid: 20 x 20 cells on the left (live) image; the right one's side is scaled by these
+#: ratios when ``with_scale`` (Bian et al. 2017, 4.3; OpenCV's values).
+GMS_GRID = 20
+GMS_SCALES = (1.0, 0.5, 1.0 / np.sqrt(2.0), np.sqrt(2.0), 2.0)
+#: The four placements of the left grid, shifted by half a cell in x, y or both, in cells.
+_GMS_SHIFTS = ((0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5))
+
+
+def gms_inliers(pt_live: np.ndarray, pt_demo: np.ndarray, size_live, size_demo,
+                with_rotation: bool = False, with_scale: bool = False,
+                threshold_factor: float = 6.0) -> np.ndarray:
+    """GMS's verdict on matches ``pt_live[i] <-> pt_demo[i]``, ndarray of bool, shape (N,).
+
+    For each placement of the live grid (:data:`_GMS_SHIFTS`), each live cell is paired with the
+    demo cell that holds most of its matches, and the pair is kept when the matches between
+    their 3 x 3 neighbourhoods (paired as turned by the rotation tried) reach
+    ``threshold_factor * sqrt(mean matches per live neighbour cell)``; a match is an inlier when
+    its cells are a kept pair under some placement. Of the rotations (8 turns by 45 degrees) and
+    scales tried, the first with most inliers wins. Arithmetic follows OpenCV's (float32 cell
+    coordinates, the lowest cell index on ties) so that the verdicts are the same.
+
+    Parameters
+    ----------
+    pt_live, pt_demo : ndarray of shape (N, 2)
+        OpenCV pixel coordinates (``uv - 0.5``) in each image.
+    size_live, size_demo : tuple of int
+        ``(width, height)`` of each image.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        Points outside their image are never inliers (OpenCV leaves them undefined).
+    """
+    n = len(pt_live)
+    p_live = np.asarray(pt_live, np.float32).reshape(n, 2) / np.asarray(size_live, np.float32)
+    p_demo = np.asarray(pt_demo, np.float32).reshape(n, 2) / np.asarray(size_demo, np.float32)
+    nc = GMS_GRID * GMS_GRID
+    # live cell of each match under each placement, numbered placement-major: (4, N)
+    left = np.stack([_grid_cells(p_live, GMS_GRID, shift) for shift in _GMS_SHIFTS])
+    left_all = np.arange(4)[:, None] * nc + left
+    turns = _gms_turns() if with_rotation else _gms_turns()[:1]
+    best, best_count = np.zeros(n, bool), 0
+    for ratio in GMS_SCALES if with_scale else GMS_SCALES[:1]:
+        side = int(np.floor(GMS_GRID * ratio + 0.5))
+        right = _grid_cells(p_demo, side)
+        inliers = _gms_scale(left, left_all, right, side, turns, threshold_factor)  # (T, N)
+        counts = inliers.sum(axis=1)
+        k = int(np.argmax(counts))
+        if counts[k] > best_count:
+            best, best_count = inliers[k], int(counts[k])
+    return best
+
+
+def _gms_scale(left, left_all, right, side, turns, threshold_factor) -> np.ndarray:
+    """Inlier masks (T, N) of GMS at one demo grid ``side`` for each rotation of ``turns``."""
+    nc, ncr = GMS_GRID * GMS_GRID, side * side
+    valid = (left >= 0) & (right >= 0)                                      # (4, N)
+    # the motion statistics, sparse: matches per (placement and live cell, demo cell)
+    pairs, count = np.unique((left_all * ncr + right)[valid], return_counts=True)
+    if len(pairs) == 0:
+        return np.zeros((len(turns), left.shape[1]), bool)
+    cell, demo_cell = pairs // ncr, pairs % ncr
+    per_cell = np.bincount(left_all[valid], minlength=4 * nc)
+    # each live cell's demo cell: most matches, the lowest index on a tie
+    order = np.lexsort((demo_cell, -count, cell))
+    first = np.r_[True, cell[order][1:] != cell[order][:-1]]
+    cells, partner = cell[order][first], demo_cell[order][first]           # (L,)
+    placement, c = np.divmod(cells, nc)
+    nb_live = _grid_neighbours(GMS_GRID)[c]                                # (L, 9)
+    nb_demo = np.moveaxis(_grid_neighbours(side)[partner][:, turns], 1, 0)  # (T, L, 9)
+    both = (nb_live >= 0) & (nb_demo >= 0)
+    nb_live_all = placement[:, None] * nc + nb_live
+    key = np.where(both, (nb_live_all * ncr)[None] + nb_demo, -1)
+    at = np.minimum(np.searchsorted(pairs, key), len(pairs) - 1)
+    score = np.where(both & (pairs[at] == key), count[at], 0).sum(axis=2)  # (T, L)
+    support = np.where(both, per_cell[np.maximum(nb_live_all, 0)], 0).sum(axis=2)
+    kept = score >= threshold_factor * np.sqrt(support / both.sum(axis=2))
+    paired = np.full((len(turns), 4 * nc), -1)
+    paired[:, cells] = np.where(kept, partner, -1)
+    return (valid & (paired[:, np.maximum(left_all, 0)] == right)).any(axis=1)
+
+
+def _grid_cells(p: np.ndarray, side: int, shift=(0.0, 0.0)) -> np.ndarray:
+    """Cell index ``x + side * y`` of normalised points ``p`` (N, 2) on a side x side grid moved
+    by ``shift`` cells, -1 off the grid; float32 products, then the shift in float64, as OpenCV."""
+    x, y = p[:, 0] * np.float32(side), p[:, 1] * np.float32(side)
+    x = np.floor(x + shift[0]) if shift[0] else np.floor(x)
+    y = np.floor(y + shift[1]) if shift[1] else np.floor(y)
+    on = (x >= 0) & (y >= 0) & (x < side) & (y < side)
+    return np.where(on, x + side * y, -1).astype(np.int64)
+
+
+@lru_cache(maxsize=None)
+def _grid_neighbours(side: int) -> np.ndarray:
+    """(side^2, 9) indices of each cell's 3 x 3 neighbourhood, row by row, -1 off the grid."""
+    x, y = np.meshgrid(np.arange(side), np.arange(side))
+    x, y = x.reshape(-1, 1) + np.tile([-1, 0, 1], 3), y.reshape(-1, 1) + np.repeat([-1, 0, 1], 3)
+    out = np.where((x >= 0) & (x < side) & (y >= 0) & (y < side), x + side * y, -1)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=None)
+def _gms_turns() -> np.ndarray:
+    """(8, 9): for a turn by ``45 r`` degrees, the demo neighbour paired with live neighbour k
+    (row-major 3 x 3): the outer ring shifted by r places, the centre fixed."""
+    ring = np.array([0, 1, 2, 5, 8, 7, 6, 3])  # clockwise from the top left
+    out = np.tile(np.arange(9), (8, 1))
+    for r in range(8):
+        out[r, ring] = ring[(np.arange(8) - r) % 8]
+    out.setflags(write=False)
+    return out
 
 
 @dataclass(frozen=True)

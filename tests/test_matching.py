@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from litebot.keypoints import detect, textured_image
-from litebot.matching import (DescriptorError, Matches, ShapeError, brute_force, gms, image_size,
-                              match_pipeline, outlier_filter, segmentation_filter)
+from litebot.matching import (DescriptorError, Matches, ShapeError, brute_force, gms, gms_inliers,
+                              image_size, match_pipeline, outlier_filter, segmentation_filter)
 
 
 def warped_pair(height, width, angle_deg, shift, seed=4):
@@ -79,6 +79,52 @@ def test_gms_on_a_non_square_pair_uses_width_height():
     assert ours.sum() == len(right)
     assert abs(len(wrong) - len(right)) > 0.2 * len(right)
     assert (match_error(m.uv_live[ours], m.uv_demo[ours], A) < 3).mean() > 0.95
+
+
+def opencv_gms(pt_live, pt_demo, size_live, size_demo, **kw):
+    kl = cv2.KeyPoint.convert(pt_live.astype(np.float32))
+    kd = cv2.KeyPoint.convert(pt_demo.astype(np.float32))
+    dm = [cv2.DMatch(i, i, 0.0) for i in range(len(pt_live))]
+    mask = np.zeros(len(pt_live), bool)
+    mask[[d.queryIdx for d in cv2.xfeatures2d.matchGMS(size_live, size_demo, kl, kd, dm, **kw)]] = True
+    return mask
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_gms_inliers_agree_with_opencv(seed):
+    # clusters of matches moved together (some turned by 90 degrees), random ones among them,
+    # points snapped to cell borders now and then, images of different sizes
+    rng = np.random.default_rng(seed)
+    size_live = [(512, 512), (640, 480), (300, 800), (97, 61)][seed % 4]
+    size_demo = size_live if seed % 2 else tuple(int(v) for v in rng.integers(40, 1200, 2))
+    (w, h), (w2, h2) = size_live, size_demo
+    n, k = int(rng.choice([3, 40, 150, 800])), int(rng.integers(1, 25))
+    centres = rng.uniform(0, [w - 1, h - 1], (k, 2))
+    live = np.clip(centres[rng.integers(0, k, n)] + rng.normal(0, rng.uniform(1, 30), (n, 2)),
+                   0, [w - 1, h - 1])
+    if seed % 4 == 0:
+        live = np.clip(np.round(live / (w / 40)) * (w / 40), 0, [w - 1, h - 1])
+    step = rng.integers(-3, 4, (k, 2)) * np.array([w2 / 20, h2 / 20])
+    demo = live * [w2 / w, h2 / h] + step[rng.integers(0, k, n)] + rng.normal(0, 5, (n, 2))
+    if seed % 5 == 0:
+        demo = (demo - [w2 / 2, h2 / 2]) @ np.array([[0, -1], [1, 0]]).T + [w2 / 2, h2 / 2]
+    wrong = rng.random(n) < rng.uniform(0, 0.6)
+    demo[wrong] = rng.uniform(0, [w2 - 1, h2 - 1], (wrong.sum(), 2))
+    demo = np.clip(demo, 0, [w2 - 1, h2 - 1])
+    factor = float(rng.choice([6.0, 3.0, 1.0]))
+    for rotation, scale in ((False, False), (True, False), (False, True), (True, True)):
+        ours = gms_inliers(live, demo, size_live, size_demo, rotation, scale, factor)
+        ref = opencv_gms(live, demo, size_live, size_demo, withRotation=rotation,
+                         withScale=scale, thresholdFactor=factor)
+        assert np.array_equal(ours, ref), (rotation, scale, ours.sum(), ref.sum())
+
+
+def test_gms_agrees_with_opencv_on_real_matches(rotated):
+    m = brute_force(*rotated[:2])
+    idx = np.flatnonzero(m.final)
+    ref = opencv_gms(m.uv_live[idx] - 0.5, m.uv_demo[idx] - 0.5, (512, 512), (512, 512),
+                     withRotation=True)
+    assert ref.sum() > 300 and np.array_equal(gms(m, with_rotation=True)[idx], ref)
 
 
 def test_gms_bad_shape(rotated):
