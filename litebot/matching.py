@@ -194,34 +194,33 @@ def brute_force(f_live: Features, f_demo: Features, cross_check: bool = True,
         return _empty_matches(f_live, f_demo, f"the {side} image has no keypoints: "
                               + ((f_live if not f_live else f_demo).message or "nothing to match"))
     start = time.perf_counter()
-    matcher = cv2.BFMatcher(code, crossCheck=False)
     k = 2 if ratio is not None and len(f_demo) >= 2 else 1
-    # cv2 hands back DMatch objects; this one pass over them is unavoidable with its binding.
-    if k == 1:
-        fwd = matcher.match(f_live.descriptors, f_demo.descriptors)
-        flat = np.array([(m.queryIdx, m.trainIdx, m.distance) for m in fwd], dtype=np.float64)
-    else:  # a missing second neighbour repeats the first, which fails the ratio test
-        knn = matcher.knnMatch(f_live.descriptors, f_demo.descriptors, k=2)
-        flat = np.array([(m.queryIdx, m.trainIdx, m.distance, rest[0].distance if rest else m.distance)
-                         for m, *rest in knn], dtype=np.float64)
-    query, train = flat[:, 0].astype(int), flat[:, 1].astype(int)
-    result = Matches(query, train, flat[:, 2], f_live.uv[query], f_demo.uv[train],
+    dist, train = _nearest(f_live.descriptors, f_demo.descriptors, code, k)
+    query, train = np.arange(len(f_live)), train[:, 0]
+    result = Matches(query, train, dist[:, 0], f_live.uv[query], f_demo.uv[train],
                      shape_live=tuple(f_live.image_shape), shape_demo=tuple(f_demo.image_shape))
     seconds = time.perf_counter() - start
     result = replace(result, seconds={"brute_force": seconds})
     if cross_check:
         t0 = time.perf_counter()
-        back = matcher.match(f_demo.descriptors, f_live.descriptors)
-        best_live = np.full(len(f_demo), -1)
-        best_live[[m.queryIdx for m in back]] = [m.trainIdx for m in back]
+        best_live = _nearest(f_demo.descriptors, f_live.descriptors, code, 1)[1][:, 0]
         result = result.with_stage("cross_check", best_live[train] == query, time.perf_counter() - t0)
     if ratio is not None:
         if k == 2:
-            mask = flat[:, 2] < ratio * flat[:, 3]
+            mask = dist[:, 0] < ratio * dist[:, 1]
         else:
             mask = np.ones(len(query), bool)  # a single demo keypoint has no second neighbour
         result = result.with_stage("ratio", mask)
     return result
+
+
+def _nearest(query: np.ndarray, train: np.ndarray, code: int, k: int):
+    """Distances (N, k) and indices (N, k) of each query descriptor's ``k`` nearest train ones,
+    nearest first: the distance table OpenCV's brute force matcher computes (``batchDistance``,
+    the lowest index on a tie), without the Python ``DMatch`` objects it hands back."""
+    dtype = cv2.CV_32F if code == cv2.NORM_L2 else cv2.CV_32S
+    dist, idx = cv2.batchDistance(query, train, dtype, normType=code, K=k)
+    return dist.astype(np.float64), idx.astype(int)
 
 
 def image_size(shape) -> tuple:
