@@ -587,8 +587,15 @@ def _seen_through(p_W: np.ndarray, obs, tol: float, kernel: int = 5) -> tuple:
     ok = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
     if not ok.any():
         return 0, 0
-    nearest = cv2.erode(obs.depth, np.ones((kernel, kernel), np.uint8))  # a min filter
-    seen = nearest[uv[ok, 1].astype(int), uv[ok, 0].astype(int)]
+    rows, cols = uv[ok, 1].astype(int), uv[ok, 0].astype(int)
+    # A min filter over the points' bounding box grown by the kernel's reach: the same values
+    # there as over the whole image (OpenCV's erode ignores what lies outside either), in a
+    # fraction of the pixels.
+    r = kernel // 2
+    r0, c0 = max(0, rows.min() - r), max(0, cols.min() - r)
+    box = obs.depth[r0:min(h, rows.max() + 1 + r), c0:min(w, cols.max() + 1 + r)]
+    nearest = cv2.erode(box, np.ones((kernel, kernel), np.uint8))
+    seen = nearest[rows - r0, cols - c0]
     return int(np.count_nonzero(seen > z[ok] + tol)), int(ok.sum())
 
 
