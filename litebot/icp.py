@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -65,27 +66,76 @@ def axis_angle_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 def _kabsch_stack(src: np.ndarray, dst: np.ndarray):
     """Best rotations and translations for stacks of pairs (K, M, 3) -> R (K, 3, 3), t (K, 3)."""
-    cs, cd = src.mean(axis=1, keepdims=True), dst.mean(axis=1, keepdims=True)
-    # batched matmuls, not einsum: einsum's unoptimised loops cost more than the SVDs here
+    # means and cross-covariances as matrix products: numpy's reductions over the middle axis
+    # and einsum's loops cost several times more than the SVDs on stacks this small
+    w = np.full(src.shape[1], 1.0 / src.shape[1])
+    cs, cd = (w @ src)[:, None], (w @ dst)[:, None]
     U, _, Vt = np.linalg.svd((dst - cd).transpose(0, 2, 1) @ (src - cs))
-    d = np.sign(np.linalg.det(U) * np.linalg.det(Vt))
-    d[d == 0] = 1.0
-    U[:, :, 2] *= d[:, None]  # no reflections (thesis Algorithm 1, lines 6-9)
     R = U @ Vt
+    flip = np.linalg.det(R) < 0  # det(U) det(Vt) = -1: a reflection (Algorithm 1, lines 6-9)
+    if flip.any():
+        U[flip, :, 2] *= -1
+        R[flip] = U[flip] @ Vt[flip]
     return R, (cd - cs @ R.transpose(0, 2, 1))[:, 0]
 
 
 def _kabsch_one(src: np.ndarray, dst: np.ndarray):
     """:func:`_kabsch_stack` for one set of pairs (M, 3) -> R (3, 3), t (3,), on plain matmuls:
     at a few hundred pairs the stacked version's fixed overhead is most of an ICP iteration."""
-    n = len(src)
-    cs, cd = src.sum(axis=0) / n, dst.sum(axis=0) / n
+    w = np.full(len(src), 1.0 / len(src))
+    cs, cd = w @ src, w @ dst
     U, _, Vt = np.linalg.svd((dst - cd).T @ (src - cs))
     R = U @ Vt
     if np.linalg.det(R) < 0:  # det(U) det(Vt) = -1: flip U's last column (Algorithm 1, lines 6-9)
         U[:, 2] = -U[:, 2]
         R = U @ Vt
     return R, cd - R @ cs
+
+
+#: FLANN's single k-d tree (``FLANN_INDEX_KDTREE_SINGLE``): an exact search, unlike its
+#: randomised forests; OpenCV's Python binding names no constant for it.
+_FLANN_KDTREE_SINGLE = 4
+
+
+class _Target:
+    """The nearest-point queries of ``tree`` (a ``scipy.spatial.cKDTree``) with the same answers,
+    faster on query points far from the cloud: those of a fan of yaw hypotheses.
+
+    OpenCV's FLANN k-d tree finds the two nearest target points in float32 (coordinates about
+    the target's centroid). Its distances err by less than ``err`` (a millionth of the
+    coordinates' scale), so its nearest point is the true one whenever the second is more than
+    ``2 err`` farther; distances are then recomputed in float64 as cKDTree computes them. The few
+    points with a closer second (one or two in a thousand) are asked of ``tree``. The results
+    equal ``tree.query``'s, ties between equidistant points aside. Measured on the domino's fan
+    (1,200 points, most a few centimetres off a 600-point cloud): 0.75 ms a query against
+    scipy's 1.2 ms; on points already close to the cloud scipy is as fast, and is used there.
+
+    Attributes
+    ----------
+    data : ndarray of shape (N, 3)
+        The target points, float64.
+    """
+
+    def __init__(self, tree: cKDTree):
+        self.tree, self.data = tree, tree.data
+        self.centre = self.data.mean(axis=0)
+        self._p32 = np.ascontiguousarray(self.data - self.centre, np.float32)  # FLANN keeps a view
+        self._scale = float(np.abs(self._p32).max())
+        self._index = cv2.flann_Index(self._p32, dict(algorithm=_FLANN_KDTREE_SINGLE))
+
+    def query(self, p: np.ndarray):
+        """(distances (M,), indices (M,)) of the nearest target point of each of ``p`` (M, 3)."""
+        q = p - self.centre
+        idx, d2 = self._index.knnSearch(q.astype(np.float32), 2, params=dict(checks=-1))
+        nn = idx[:, 0].astype(int)
+        dist = np.sqrt(((p - self.data[nn]) ** 2).sum(axis=1))  # cKDTree's sum, in its order
+        # float32 coordinates and sums err by under 1e-6 of the scale; 4e-6 leaves a margin
+        err = 4e-6 * max(self._scale, float(np.abs(q).max()))
+        f = np.sqrt(d2)
+        unsure = np.flatnonzero(f[:, 1] - f[:, 0] <= 2 * err)
+        if len(unsure):
+            dist[unsure], nn[unsure] = self.tree.query(p[unsure])
+        return dist, nn
 
 
 def _iterate(tree, src, R, t, iterations, trim, tolerance):
@@ -202,7 +252,8 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     R0 = X_init[:3, :3] @ Rk                                      # (K, 3, 3)
     t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
 
-    R, t, coarse_rms, _, _ = _iterate(tree, subsample(source, coarse_points), R0, t0,
+    R, t, coarse_rms, _, _ = _iterate(_Target(tree) if n_yaw > 1 else tree,
+                                      subsample(source, coarse_points), R0, t0,
                                       coarse_iterations, trim, tolerance)
     best = int(np.argmin(coarse_rms))
     R, t, rms, its, converged = _iterate(tree, subsample(source, max_points), R[best:best + 1],
