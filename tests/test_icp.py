@@ -77,3 +77,22 @@ def test_degenerate_inputs(src, tgt, fragment):
 def test_axis_angle_matrix():
     R = axis_angle_matrix([0, 0, 2.0], [np.pi / 2])[0]
     assert np.allclose(R @ [1, 0, 0], [0, 1, 0])
+
+
+def test_fan_queries_find_the_same_neighbours_as_scipy(rng):
+    # the float32 FLANN search with its float64 check answers exactly as cKDTree, near and far,
+    # with duplicated target points (exact ties) among them
+    from scipy.spatial import cKDTree
+
+    from litebot.icp import _Target
+
+    for scale in (0.01, 0.1, 1.0):
+        tgt = l_shape(rng, 600) * scale
+        tgt[:20] = tgt[20:40]
+        tree = cKDTree(tgt)
+        for spread in (0.001, 0.03, 0.3):
+            p = tgt[rng.integers(0, 600, 1200)] + rng.normal(0, spread * scale, (1200, 3))
+            d_ref, i_ref = tree.query(p)
+            d, i = _Target(tree).query(p)
+            np.testing.assert_array_equal(d, d_ref)
+            np.testing.assert_array_equal(tgt[i], tgt[i_ref])
