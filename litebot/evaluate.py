@@ -49,6 +49,7 @@ from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
 from .sim import SIMULATORS
 from .sim.perturb import Perturbation
 from .sim.process import peak_rss_mib as _peak_rss_mib
+from .sim.process import reset_peak_rss
 
 #: The eight rows of Table 4.2: detector, GMS, the thesis's outlier filter (3.7).
 METHODS = {
@@ -294,6 +295,9 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     corpus = _load_corpus(demos)
     factory = bot_factory or _real_bot
     world = None
+    # the worker's peak from here on: a worker that ran another preset's trials (the thesis
+    # preset's 10,000 keypoints a side) must not lend this trial its high-water mark
+    reset_peak_rss()
     with _RssSampler() as rss:
         try:
             world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),

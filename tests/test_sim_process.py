@@ -115,3 +115,13 @@ def test_the_simulators_peak_is_its_own_not_its_parents():
     # a TinyRenderer world holds ~150-200 MiB (measured), far less than the 400 MiB parent
     assert robot.simulator_peak_rss_mib < 350, robot.simulator_peak_rss_mib
     del ballast
+
+
+def test_the_peak_can_start_afresh():
+    from litebot.sim.process import peak_rss_mib, reset_peak_rss
+
+    ballast = np.ones(300 * 2 ** 20 // 8)
+    del ballast
+    before = peak_rss_mib()
+    assert reset_peak_rss()  # Linux; the figure would otherwise span the process's life
+    assert peak_rss_mib() < before - 250

@@ -87,6 +87,19 @@ def _accept(listener, proc, timeout_s: float):
     raise SimProcessError(f"the simulator process did not connect within {timeout_s:.0f} s")
 
 
+def reset_peak_rss() -> bool:
+    """Start this process's peak resident set afresh from what it holds now (Linux: writing 5 to
+    /proc/self/clear_refs resets ``VmHWM``), so a later :func:`peak_rss_mib` is the peak of what
+    ran since. Returns False where that cannot be done (the peak then spans the process's life).
+    """
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
 #: The arrays of an Observation that travel through the shared frame buffer, not the socket.
 _FRAME_FIELDS = ("rgb", "depth", "segmentation")
 
