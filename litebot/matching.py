@@ -203,7 +203,10 @@ def brute_force(f_live: Features, f_demo: Features, cross_check: bool = True,
     result = replace(result, seconds={"brute_force": seconds})
     if cross_check:
         t0 = time.perf_counter()
-        best_live = _nearest(f_demo.descriptors, f_live.descriptors, code, 1)[1][:, 0]
+        # only the demo keypoints some live one chose need their own nearest live keypoint
+        chosen = np.unique(train)
+        best_live = np.full(len(f_demo), -1)
+        best_live[chosen] = _nearest(f_demo.descriptors[chosen], f_live.descriptors, code, 1)[1][:, 0]
         result = result.with_stage("cross_check", best_live[train] == query, time.perf_counter() - t0)
     if ratio is not None:
         if k == 2:
