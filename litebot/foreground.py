@@ -144,14 +144,19 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
         return _fail(depth.shape, start, "degenerate depth: the sampled points are collinear")
     normals = normals[good] / norm[good, None]
     offsets = -np.einsum("ki,ki->k", normals, tri[good, 0])
-    dist = np.abs(pts @ normals.T + offsets)
-    inliers = dist < inlier_distance
-    best = int(np.argmax(inliers.sum(axis=0)))
-    sel = pts[inliers[:, best]]
+    # one row per hypothesis (the counts are then sums along contiguous rows), in place
+    dist = normals @ pts.T
+    dist += offsets[:, None]
+    inliers = np.abs(dist, out=dist) < inlier_distance
+    best = int(np.argmax(np.count_nonzero(inliers, axis=1)))
+    sel = pts[inliers[best]]
 
-    # Least-squares refit on the inliers: the normal is the direction of least spread.
+    # Least-squares refit on the inliers: the normal is the direction of least spread, the
+    # eigenvector of the smallest eigenvalue of their 3 x 3 scatter (their smallest singular
+    # direction, without the SVD of the whole (n, 3) array).
     centre = sel.mean(axis=0)
-    normal = np.linalg.svd(sel - centre, full_matrices=False)[2][2]
+    spread = sel - centre
+    normal = np.linalg.eigh(spread.T @ spread)[1][:, 0]
     offset = -float(normal @ centre)
     if offset < 0:  # orient towards the camera (the origin of C)
         normal, offset = -normal, -offset
