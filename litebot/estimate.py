@@ -227,14 +227,30 @@ class ObjectCloud:
         Their pixels (continuous coordinates).
     label : ndarray of shape (N,), int
         Proximity cluster of each point (1..n).
-    labels : ndarray of shape (H, W), int32
-        The cluster label map (0 off the foreground).
+    cells : ndarray of shape (ceil(H / cell), ceil(W / cell)), int32
+        Cluster label of each ``cell`` x ``cell`` block of pixels (0 where no foreground is near).
+    cell : int
+        Side of those blocks, pixels.
+    mask : ndarray of bool, shape (H, W)
+        The foreground the points came from.
     """
 
     p_W: np.ndarray
     uv: np.ndarray
     label: np.ndarray
-    labels: np.ndarray
+    cells: np.ndarray
+    cell: int
+    mask: np.ndarray
+
+    def label_at(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Cluster labels of pixels ``(rows, cols)`` (integer arrays), 0 off the foreground."""
+        return self.cells[rows // self.cell, cols // self.cell] * self.mask[rows, cols]
+
+    @property
+    def labels(self) -> np.ndarray:
+        """The cluster label map, ndarray of shape (H, W), int32 (0 off the foreground)."""
+        rows, cols = np.indices(self.mask.shape, sparse=True)
+        return self.label_at(rows, cols).astype(np.int32)
 
 
 @dataclass(frozen=True)
@@ -337,25 +353,29 @@ def _foreground(obs, config: EstimateConfig) -> Foreground:
                                  **{"rng": config.seed, **config.foreground})
 
 
-def _detect(rgb, mask, config: EstimateConfig) -> Features:
-    """Keypoints inside ``mask``, detected on the crop of its bounding box (plus a margin for
-    the descriptor patches) and reported in full-image pixels: ORB's pyramid then costs the
-    object's area, not the image's. Images larger than ``config.detect_size`` are detected at
-    that scale (the crop is shrunk, the keypoints scaled back), so a 1024 capture shows ORB the
-    structures of a 512 one."""
-    if mask is None or not mask.any():
-        return detect(rgb, config.method, mask, **config.features)
-    h, w = mask.shape
-    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+def _detect(rgb, fg: Foreground | None, config: EstimateConfig) -> Features:
+    """Keypoints inside the foreground dilated by ``config.mask_dilate_px`` (anywhere without a
+    foreground or with ``mask_keypoints`` off), detected on the crop of the mask's bounding box
+    (plus a margin for the descriptor patches) and reported in full-image pixels: ORB's pyramid
+    then costs the object's area, not the image's, and so does the dilation. Images larger than
+    ``config.detect_size`` are detected at that scale (the crop is shrunk, the keypoints scaled
+    back), so a 1024 capture shows ORB the structures of a 512 one."""
+    if fg is None or not config.mask_keypoints:
+        return detect(rgb, config.method, None, **config.features)
+    box = _bounds(fg.mask)
+    if box is None:
+        return detect(rgb, config.method, fg.mask, **config.features)
+    h, w = fg.mask.shape
     s = min(1.0, config.detect_size / max(h, w)) if config.detect_size else 1.0
-    m = int(np.ceil(config.crop_margin_px / s))
-    r0, r1 = max(0, rows[0] - m), min(h, rows[-1] + 1 + m)
-    c0, c1 = max(0, cols[0] - m), min(w, cols[-1] + 1 + m)
-    img, sub = rgb[r0:r1, c0:c1], mask[r0:r1, c0:c1]
+    # the dilated mask's bounding box, grown by the margin
+    m = config.mask_dilate_px + int(np.ceil(config.crop_margin_px / s))
+    r0, r1 = max(0, box[0] - m), min(h, box[1] + m)
+    c0, c1 = max(0, box[2] - m), min(w, box[3] + m)
+    img, sub = rgb[r0:r1, c0:c1], _dilated(fg.mask[r0:r1, c0:c1], config.mask_dilate_px)
     if s < 1.0:
         size = (max(1, round((c1 - c0) * s)), max(1, round((r1 - r0) * s)))
         img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
-        sub = cv2.resize(sub.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST)
+        sub = cv2.resize(sub, size, interpolation=cv2.INTER_NEAREST)
     f = detect(np.ascontiguousarray(img), config.method, sub, **config.features)
     if s < 1.0:  # continuous pixel coordinates scale linearly (centres at +0.5 at both scales)
         scale = np.array([(c1 - c0) / img.shape[1], (r1 - r0) / img.shape[0]])
@@ -363,25 +383,35 @@ def _detect(rgb, mask, config: EstimateConfig) -> Features:
     return replace(f, uv=f.uv + np.array([c0, r0], float), image_shape=(h, w))
 
 
-def _detection_mask(fg: Foreground | None, config: EstimateConfig):
-    if fg is None or not config.mask_keypoints:
+def _bounds(mask: np.ndarray):
+    """``(row0, row1, col0, col1)``, the half-open bounding box of a boolean mask; None if empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if len(rows) == 0:
         return None
-    mask = fg.mask.astype(np.uint8)
-    if config.mask_dilate_px > 0:
-        k = 2 * config.mask_dilate_px + 1
-        mask = cv2.dilate(mask, np.ones((k, k), np.uint8))
-    return mask
+    cols = np.flatnonzero(mask.any(axis=0))
+    return rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+
+
+def _dilated(mask: np.ndarray, px: int) -> np.ndarray:
+    """The mask as uint8, dilated by a ``2 px + 1`` square (a crop of it is the crop of the
+    dilated whole as long as the crop reaches ``px`` beyond the mask's pixels)."""
+    mask = mask.astype(np.uint8)
+    return cv2.dilate(mask, np.ones((2 * px + 1, 2 * px + 1), np.uint8)) if px > 0 else mask
 
 
 def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     """Lift the foreground on a pixel grid and label its proximity clusters."""
     mask = fg.mask
     h, w = mask.shape
-    # A grid stride that leaves about 4 x icp_points points: ICP subsamples anyway.
+    box = _bounds(mask)
+    r0, r1, c0, c1 = box if box is not None else (0, 0, 0, 0)
+    # A grid stride that leaves about 4 x icp_points points: ICP subsamples anyway. The grid
+    # (rows and columns multiples of s) is read over the bounding box only.
     s = max(int(config.point_stride),
-            int(np.sqrt(np.count_nonzero(mask) / max(1, 4 * config.icp_points))))
-    rows, cols = np.nonzero(mask[::s, ::s])
-    rows, cols = rows * s, cols * s
+            int(np.sqrt(np.count_nonzero(mask[r0:r1, c0:c1]) / max(1, 4 * config.icp_points))))
+    top, left = r0 - r0 % s, c0 - c0 % s
+    rows, cols = np.nonzero(mask[top:r1:s, left:c1:s])
+    rows, cols = rows * s + top, cols * s + left
     z = obs.depth[rows, cols].astype(float)
     K = obs.K
     uv = np.stack([cols + 0.5, rows + 0.5], axis=1)
@@ -393,21 +423,21 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     depth = float(np.median(z)) if len(z) else 1.0
     r_px = 0.5 * config.cluster_m * K[0, 0] / depth
     g = max(1, int(r_px // 4))
-    hc, wc = -(-h // g), -(-w // g)
-    m8 = mask.view(np.uint8)
-    # A cell is set when any of its pixels is: a g x g dilation anchored at the cell's corner,
-    # read at the corners (OpenCV's separable max filter; the image edge replicates).
-    coarse = cv2.dilate(m8, np.ones((g, g), np.uint8), anchor=(0, 0),
-                        borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else m8
+    coarse = np.zeros((-(-h // g), -(-w // g)), np.uint8)
+    if box is not None:
+        # A cell is set when any of its pixels is: a g x g dilation anchored at the cell's corner,
+        # read at the corners (OpenCV's separable max filter; the image edge replicates), over
+        # the cells the bounding box touches.
+        a0, b0 = r0 // g, c0 // g
+        block = mask[a0 * g:r1, b0 * g:c1].view(np.uint8)
+        coarse[a0:a0 + -(-block.shape[0] // g), b0:b0 + -(-block.shape[1] // g)] = cv2.dilate(
+            block, np.ones((g, g), np.uint8), anchor=(0, 0),
+            borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else block
     r = max(1, int(round(r_px / g)))
-    joined = cv2.dilate(np.ascontiguousarray(coarse),
-                        cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-    _, labels_c = cv2.connectedComponents(joined, connectivity=8)
-    # Nearest-neighbour upscaling by the integer factor g reads cell (row // g, col // g).
-    labels = cv2.resize(labels_c.astype(np.int32), (wc * g, hc * g),
-                        interpolation=cv2.INTER_NEAREST)[:h, :w]
-    labels = np.ascontiguousarray(labels) * mask
-    return ObjectCloud(p_W, uv, labels[rows, cols], labels.astype(np.int32, copy=False))
+    joined = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    _, cells = cv2.connectedComponents(joined, connectivity=8)
+    cells = cells.astype(np.int32, copy=False)
+    return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask)
 
 
 def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np.ndarray:
@@ -416,10 +446,10 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np
     if len(cloud.label) == 0:
         return np.zeros(0, bool)
     if uv_inliers is not None and len(uv_inliers) >= 3:
-        h, w = cloud.labels.shape
+        h, w = cloud.mask.shape
         c = np.clip(np.floor(uv_inliers[:, 0]).astype(int), 0, w - 1)
         r = np.clip(np.floor(uv_inliers[:, 1]).astype(int), 0, h - 1)
-        hits = cloud.labels[r, c]
+        hits = cloud.label_at(r, c)
         hits = hits[hits > 0]
         if len(hits):
             return cloud.label == np.bincount(hits).argmax()
@@ -470,7 +500,7 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
             return DemoFeatures(fg, _no_features(obs_demo, config), None, seconds,
                                 f"demonstration: no foreground ({msg})")
     t0 = time.perf_counter()
-    feats = _detect(obs_demo.rgb, _detection_mask(fg, config), config)
+    feats = _detect(obs_demo.rgb, fg, config)
     seconds["orb"] = time.perf_counter() - t0
     if config.use_icp:
         t0 = time.perf_counter()
@@ -707,10 +737,10 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
         if not fg_live or not fg_live.mask.any():
             return _fail(counts, seconds, "live capture: no foreground ("
                          + (fg_live.message or "nothing stands above the table") + ")")
-        counts["foreground_px"] = int(fg_live.mask.sum())
+        counts["foreground_px"] = int(np.count_nonzero(fg_live.mask))
 
     t0 = time.perf_counter()
-    f_live = _detect(obs_live.rgb, _detection_mask(fg_live, config), config)
+    f_live = _detect(obs_live.rgb, fg_live, config)
     seconds["orb"] = time.perf_counter() - t0
     counts["keypoints_live"], counts["keypoints_demo"] = len(f_live), len(demo.features)
 
