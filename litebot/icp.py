@@ -128,7 +128,7 @@ class _Target:
         q = p - self.centre
         idx, d2 = self._index.knnSearch(q.astype(np.float32), 2, params=dict(checks=-1))
         nn = idx[:, 0].astype(int)
-        dist = np.sqrt(((p - self.data[nn]) ** 2).sum(axis=1))  # cKDTree's sum, in its order
+        dist = np.sqrt(((p - self.data.take(nn, axis=0)) ** 2).sum(axis=1))  # cKDTree's order
         # float32 coordinates and sums err by under 1e-6 of the scale; 4e-6 leaves a margin
         err = 4e-6 * max(self._scale, float(np.abs(q).max()))
         f = np.sqrt(d2)
@@ -157,7 +157,7 @@ def _iterate(tree, src, R, t, iterations, trim, tolerance):
             part = np.argpartition(dist, keep - 1, axis=1)[:, :keep]
             dist, moved, nn = dist[rows, part], moved[rows, part], nn[rows, part]
         rms = np.sqrt((dist ** 2).mean(axis=1))
-        dR, dt = _kabsch_stack(moved, tree.data[nn])
+        dR, dt = _kabsch_stack(moved, tree.data.take(nn, axis=0))
         R = dR @ R
         t = (dR @ t[:, :, None])[:, :, 0] + dt
         if np.all(np.abs(prev - rms) < tolerance):
@@ -176,11 +176,11 @@ def _iterate_one(tree, src, R, t, iterations, trim, tolerance):
     for it in range(1, iterations + 1):
         moved = src @ R.T + t
         dist, nn = tree.query(moved)
-        if keep < m:  # trimmed ICP, as in _iterate
+        if keep < m:  # trimmed ICP, as in _iterate; take() gathers rows faster than indexing
             part = np.argpartition(dist, keep - 1)[:keep]
-            dist, moved, nn = dist[part], moved[part], nn[part]
+            dist, moved, nn = dist.take(part), moved.take(part, axis=0), nn.take(part)
         rms = np.sqrt(dist @ dist / keep)
-        dR, dt = _kabsch_one(moved, tree.data[nn])
+        dR, dt = _kabsch_one(moved, tree.data.take(nn, axis=0))
         R, t = dR @ R, dR @ t + dt
         if abs(prev - rms) < tolerance:
             return R[None], t[None], np.array([rms]), it, True
