@@ -31,7 +31,7 @@ from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 TARGET_MS = {512: 30.0, 1024: 60.0}
 
 STAGES = ("foreground", "orb", "matching", "gms", "segmentation", "outlier", "lifting", "solve",
-          "cloud", "icp")
+          "cloud", "icp", "free_space")
 
 
 def run(size: int, repeats: int, config: EstimateConfig, warmup: int = 2):

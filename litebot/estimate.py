@@ -434,7 +434,8 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
             block, np.ones((g, g), np.uint8), anchor=(0, 0),
             borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else block
     r = max(1, int(round(r_px / g)))
-    joined = cv2.dilate(coarse, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    joined = cv2.dilate(coarse, disc)
     _, cells = cv2.connectedComponents(joined, connectivity=8)
     cells = cells.astype(np.int32, copy=False)
     return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask)
