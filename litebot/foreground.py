@@ -163,8 +163,7 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
 
     # Every full-resolution pass in float32 and in place: at 1024 x 1024 they are most of the time.
     n32 = normal.astype(np.float32)
-    height = b[:, None] * n32[1] + n32[2]
-    height = height + a[None, :] * n32[0]                              # ray . normal, (H, W)
+    height = np.add.outer(b * n32[1] + n32[2], a * n32[0])             # ray . normal, (H, W)
     height *= depth
     height += np.float32(offset)
     height[~valid] = np.nan
