@@ -87,7 +87,8 @@ class EstimateConfig:
     use_gms : bool
         Grid-based Motion Statistics (3.7.2).
     gms : dict
-        :func:`litebot.matching.gms` parameters (with_rotation, with_scale, threshold_factor).
+        :func:`litebot.matching.gms` parameters (with_rotation, with_scale, threshold_factor,
+        implementation: our numpy GMS by default, ``"opencv"`` for ``cv2.xfeatures2d.matchGMS``).
     use_outlier_filter : bool
         The thesis's outlier filter on match directions (3.7.2).
     outlier : dict
@@ -208,11 +209,13 @@ class EstimateConfig:
 
 
 #: The thesis's configuration (3.7, 4.2): ORB with 10,000 features and FAST's threshold at 0 on the
-#: whole image, brute force with cross-check, GMS with rotation, the outlier filter (0.05, 30 %),
-#: Algorithm 1 on every lifted match; no RANSAC, no depth mask, no ICP.
+#: whole image, brute force with cross-check, GMS with rotation (OpenCV's matchGMS, as the thesis
+#: ran it), the outlier filter (0.05, 30 %), Algorithm 1 on every lifted match; no RANSAC, no
+#: depth mask, no ICP.
 THESIS = EstimateConfig(features=dict(THESIS_ORB), mask_keypoints=False, use_outlier_filter=True,
                         segmentation="none", ransac=False, use_icp=False, min_inliers=3,
-                        min_inlier_share=0.0)
+                        min_inlier_share=0.0,
+                        gms=dict(with_rotation=True, threshold_factor=6.0, implementation="opencv"))
 
 
 @dataclass(frozen=True)

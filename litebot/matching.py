@@ -234,14 +234,19 @@ def image_size(shape) -> tuple:
     return shape[1], shape[0]
 
 
+GMS_IMPLEMENTATIONS = ("numpy", "opencv")
+
+
 def gms(matches: Matches, shape_live=None, shape_demo=None, with_rotation: bool = False,
-        with_scale: bool = False, threshold_factor: float = 6.0) -> np.ndarray:
+        with_scale: bool = False, threshold_factor: float = 6.0,
+        implementation: str = "numpy") -> np.ndarray:
     """Grid-based Motion Statistics (Bian et al. 2017; thesis 3.7.2) on the surviving candidates.
 
-    The same verdicts as OpenCV's ``cv2.xfeatures2d.matchGMS`` (the test suite compares them on
-    thousands of random match sets), computed by :func:`gms_inliers` over the matches alone:
-    OpenCV's fills and scans a 400 x 400 cell table per grid shift and rotation, about 2 ms for a
-    hundred matches with rotation; this takes about a quarter of that.
+    Two implementations with the same verdicts (the test suite compares them on thousands of
+    random match sets and on the real pairs): OpenCV's ``cv2.xfeatures2d.matchGMS``, which the
+    thesis used, and :func:`gms_inliers`, ours in numpy over the matches alone. OpenCV's fills and
+    scans a 400 x 400 cell table per grid shift and rotation, about 2 ms for a hundred matches
+    with rotation; ours takes about a quarter of that, so it is the default.
 
     Parameters
     ----------
@@ -255,18 +260,33 @@ def gms(matches: Matches, shape_live=None, shape_demo=None, with_rotation: bool 
         Let GMS try rotated and scaled grid pairings (slower).
     threshold_factor : float
         The higher, the fewer matches survive (OpenCV's default 6).
+    implementation : {"numpy", "opencv"}
+        :func:`gms_inliers` or ``cv2.xfeatures2d.matchGMS``.
 
     Returns
     -------
     mask : ndarray of bool, shape (N,)
         Over all candidates of ``matches``; False where an earlier stage already removed one.
     """
+    if implementation not in GMS_IMPLEMENTATIONS:
+        raise ValueError(f"GMS implementation must be one of {GMS_IMPLEMENTATIONS}, "
+                         f"got {implementation!r}")
     size_live = image_size(matches.shape_live if shape_live is None else shape_live)
     size_demo = image_size(matches.shape_demo if shape_demo is None else shape_demo)
     before = matches.final
     idx = np.flatnonzero(before)
     mask = np.zeros(len(before), bool)
     if len(idx) == 0:
+        return mask
+    if implementation == "opencv":
+        kp_live = cv2.KeyPoint.convert((matches.uv_live[idx] - 0.5).astype(np.float32))
+        kp_demo = cv2.KeyPoint.convert((matches.uv_demo[idx] - 0.5).astype(np.float32))
+        # matchGMS takes DMatch objects; candidate i pairs keypoint i with keypoint i
+        dm = [cv2.DMatch(i, i, float(d)) for i, d in enumerate(matches.distance[idx])]
+        kept = cv2.xfeatures2d.matchGMS(size_live, size_demo, kp_live, kp_demo, dm,
+                                        withRotation=with_rotation, withScale=with_scale,
+                                        thresholdFactor=threshold_factor)
+        mask[idx[[m.queryIdx for m in kept]]] = True
         return mask
     mask[idx] = gms_inliers(matches.uv_live[idx] - 0.5, matches.uv_demo[idx] - 0.5, size_live,
                             size_demo, with_rotation, with_scale, threshold_factor)

@@ -21,6 +21,7 @@ def test_presets():
     assert (t.image_size, t.renderer, t.transfer, t.align.loop, t.align.threshold_mm) == (
         1024, "tiny", "paper", "thesis", 200.0)
     assert t.estimate.features["nfeatures"] == 10000 and t.estimate.use_outlier_filter
+    assert t.estimate.gms["implementation"] == "opencv"  # the thesis's matchGMS; ours is the same
     assert t.retrieval in ("dino", "fixed")
     assert (d.image_size, d.renderer, d.transfer, d.align.loop, d.retrieval) == (
         512, "auto", "rigid", "closed", "classical")

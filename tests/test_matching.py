@@ -77,7 +77,10 @@ def test_gms_on_a_non_square_pair_uses_width_height():
     right = cv2.xfeatures2d.matchGMS((800, 300), (800, 300), kl, kd, dm)
     wrong = cv2.xfeatures2d.matchGMS((300, 800), (300, 800), kl, kd, dm)  # the thesis's shape[:2]
     assert ours.sum() == len(right)
+    assert np.array_equal(ours, gms(m, implementation="opencv"))  # the thesis's matchGMS itself
     assert abs(len(wrong) - len(right)) > 0.2 * len(right)
+    with pytest.raises(ValueError, match="implementation must be one of"):
+        gms(m, implementation="cuda")
     assert (match_error(m.uv_live[ours], m.uv_demo[ours], A) < 3).mean() > 0.95
 
 
