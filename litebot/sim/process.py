@@ -139,7 +139,7 @@ def _serve(conn) -> None:
         conn.send(("error", _portable(e)))
         conn.close()
         return
-    conn.send(("ready", {"renderer": world.renderer, "camera": world.camera,
+    conn.send(("ready", {"_X_WE": world.ee_pose(), "renderer": world.renderer, "camera": world.camera,
                          "settle_report": world.settle_report, "rest_heights": world.rest_heights,
                          "time_step": world.time_step, "object_names": list(world.objects)}))
     frames = None
@@ -169,9 +169,10 @@ def _serve(conn) -> None:
                     # (measured: the socket added ~13 ms a capture, as much as a quarter of a render)
                     stub, layout = _pack(result, frames)
                     if layout is not None:
-                        conn.send(("frame", (stub, layout)))
+                        conn.send(("frame", (stub, layout), world.ee_pose()))
                         continue
-                conn.send(("ok", result))
+                # every answer carries the end effector's pose, so the caller never asks for it
+                conn.send(("ok", result, world.ee_pose()))
             except BaseException as e:  # noqa: BLE001 - crosses the pipe, raised in the parent
                 conn.send(("error", _portable(e)))
     finally:
@@ -304,7 +305,9 @@ class WorldProcess(Closeable):
         except (BrokenPipeError, OSError) as e:
             self._reap()
             raise SimProcessError(f"{name}: the simulator process is gone") from e
-        status, payload = self._receive(name)
+        status, payload, *rest = self._receive(name)
+        if rest:
+            self._X_WE = rest[0]
         if status == "error":
             raise payload
         if status == "frame":
@@ -336,8 +339,15 @@ class WorldProcess(Closeable):
         return self._call("capture")
 
     def ee_pose(self) -> np.ndarray:
-        """End-effector pose X_WE, ndarray of shape (4, 4)."""
-        return self._call("ee_pose")
+        """End-effector pose X_WE, ndarray of shape (4, 4).
+
+        No round trip: every answer of the simulator carries it, and only calls through this
+        object change the simulated world, so the last one is current (a bot asks for it before
+        and after each move; measured, the round trips cost a few hundredths of a second per
+        alignment when two sweeps' processes share two cores)."""
+        if self._conn is None:
+            raise SimProcessError("ee_pose: the simulator process is closed")
+        return self._X_WE.copy()
 
     def move_to(self, X_WE: np.ndarray, teleport: bool = False, steps: Optional[int] = None) -> None:
         """Move the end effector to ``X_WE``; raises ``UnreachableError`` as the world does."""
