@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from litebot.evaluate import METHODS, run_label, run_sweep  # noqa: E402
+from litebot.report import resources_comparison  # noqa: E402
 
 #: How the thesis's setting is recorded (data/record_demos.py's options).
 THESIS_SETTING = ["--table", "grey", "--renderer", "tiny", "--size", "1024"]
@@ -45,15 +46,14 @@ def comparison(sweeps, thesis: dict) -> str:
             "RSS (MiB) | simulator's (MiB) | both (MiB) | align median (s) |",
             "|---|---|---|---|---|---|---|---|"]
     for setting, results in sweeps:
-        for run in results["runs"]:
+        for run, memory in zip(results["runs"], resources_comparison(results)):
             s = run["summary"]
             ref = thesis["table_4_2"]["methods"].get(run["method"]) if run["preset"] == "thesis" else None
             theirs = "-" if ref is None else f"{100 * ref['success_rate']:.0f}%"
-            sim = s.get("simulator_peak_rss_mib", float("nan"))
-            both = s["peak_rss_mib"] + (sim if math.isfinite(sim) else 0.0)
             rows.append(f"| {run_label(run, [run])} | {setting} | {100 * s['success_rate']:.0f}% "
-                        f"({s['successes']}/{s['trials']}) | {theirs} | {_mib(s['peak_rss_mib'])} "
-                        f"| {_mib(sim)} | {_mib(both)} | {s['align_seconds_median']:.2f} |")
+                        f"({s['successes']}/{s['trials']}) | {theirs} | {_mib(memory.peak_rss_mib)} "
+                        f"| {_mib(memory.simulator_peak_rss_mib)} | {_mib(memory.total_peak_rss_mib)} "
+                        f"| {s['align_seconds_median']:.2f} |")
     mem, t = thesis["memory"], thesis["time"]
     rows.append("")
     rows.append(f"Thesis 4.3: peak {mem['peak_rss_gib_with_vit']} GiB with the ViT, "

@@ -233,7 +233,7 @@ class WorldProcess(Closeable):
         # spawn, which re-imports the caller's __main__ (breaking scripts without a main guard)
         # and fork, unsafe beside the caller's threads and PyBullet clients. The two ends meet
         # on a private Unix socket with a random key.
-        self._conn = self._proc = None
+        self._conn = self._proc = self._frames = self._frames_path = None
         self.simulator_peak_rss_mib: Optional[float] = None
         self.trial = trial
         key = secrets.token_bytes(32)
@@ -261,7 +261,6 @@ class WorldProcess(Closeable):
             raise payload
         for name, value in payload.items():
             setattr(self, name, value)
-        self._frames = self._frames_path = None
         try:
             self._open_frames(_frame_bytes(self.camera.width, self.camera.height))
         except BaseException:
@@ -315,10 +314,10 @@ class WorldProcess(Closeable):
         return payload
 
     def _reap(self) -> None:
-        if getattr(self, "_frames", None) is not None:
+        if self._frames is not None:
             self._frames.close()
             self._frames = None
-        if getattr(self, "_frames_path", None):
+        if self._frames_path:
             with contextlib.suppress(OSError):
                 os.unlink(self._frames_path)
             self._frames_path = None
