@@ -111,6 +111,12 @@ class Config:
         if self.look_pose is not None and len(self.look_pose) != 16:
             raise ConfigError("look_pose must be 16 numbers (a row-major 4x4 X_WE) or None")
 
+    @property
+    def needs_segmentation(self) -> bool:
+        """Whether the pipeline reads the simulator's segmentation (``estimate.segmentation ==
+        "sim"``, the sim-only filter of 5.2); a world may skip rendering it otherwise."""
+        return self.estimate.segmentation == "sim"
+
     def replace(self, **changes) -> "Config":
         """A copy with some fields changed (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)

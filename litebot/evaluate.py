@@ -301,8 +301,9 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     with _RssSampler() as rss:
         try:
             world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),
-                                     renderer=getattr(config, "renderer", "auto"),
-                                     light_direction=perturbation.light, table=table)
+                                           renderer=getattr(config, "renderer", "auto"),
+                                           light_direction=perturbation.light, table=table,
+                                           segmentation=getattr(config, "needs_segmentation", True))
             if not world.settle_report.get(trial.task, {}).get("on_table", True):
                 record["failure"] = FELL_OFF
                 out["excluded"] = True

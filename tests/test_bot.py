@@ -1,6 +1,7 @@
 """LiteBot end to end: presets, bad input, and one full default run checked by the simulator."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,6 +26,9 @@ def test_presets():
     assert t.retrieval in ("dino", "fixed")
     assert (d.image_size, d.renderer, d.transfer, d.align.loop, d.retrieval) == (
         512, "auto", "rigid", "closed", "classical")
+    # only the sim-only segmentation filter reads the simulator's label maps
+    assert not d.needs_segmentation and not t.needs_segmentation
+    assert d.replace(estimate=replace(d.estimate, segmentation="sim")).needs_segmentation
     with pytest.raises(ConfigError, match="choose one of"):
         preset("fastest")
     with pytest.raises(ConfigError):
