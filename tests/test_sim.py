@@ -9,7 +9,8 @@ from litebot.robot import Observation, Robot
 from litebot.rotations import euler_xyz_to_quat, pose_to_matrix
 from litebot.scenes import parse_trial
 from litebot.sim import UnreachableError, World, start_pose, tasks
-from litebot.sim.panda import pose_error
+from litebot.sim.panda import EE_LINK, _link_error, _link_pose, pose_error
+from litebot.rotations import matrix_to_pose
 from litebot.sim.world import X_HC, HAND_LINK_FACES_MARGIN
 
 # The thesis's five demonstration scenes (issue 3).
@@ -54,6 +55,37 @@ def test_ik_reaches_50_targets_under_motor_control(world):
         err_p, err_a = pose_error(world.ee_pose(), X)
         worst = (max(worst[0], err_p), max(worst[1], err_a))
     assert worst[0] < 1e-3 and np.rad2deg(worst[1]) < 0.5, worst
+
+
+def test_ik_link_error_equals_pose_error(world):
+    """The IK's fast error read (PyBullet's quaternion, no matrices) is pose_error's figure."""
+    kin = world.robot.kin
+    rng = np.random.default_rng(3)
+    for X in reachable_targets(20, seed=2):
+        kin.forward(kin.rest[:7] + rng.normal(0, 0.05, 7))  # somewhere near, not on, the target
+        pos, quat = matrix_to_pose(X)
+        fast = _link_error(kin.body, EE_LINK, kin.client, pos, quat)
+        slow = pose_error(_link_pose(kin.body, EE_LINK, kin.client), X)
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-12)
+    kin.forward(kin.rest)
+    X = _link_pose(kin.body, EE_LINK, kin.client)
+    assert _link_error(kin.body, EE_LINK, kin.client, *matrix_to_pose(X)) == pytest.approx((0, 0), abs=1e-7)
+
+
+def test_segmentation_can_be_left_out_of_captures(world):
+    # toggled on the module's world: closing another EGL world would take the plugin's context
+    # down with it for every world of the process
+    world.move_to(start_pose([0.5, 0.0], 0.62), teleport=True)
+    a = world.capture()
+    world.segmentation = False
+    try:
+        b = world.capture()
+    finally:
+        world.segmentation = True
+    assert b.segmentation is None and a.segmentation is not None
+    assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+    with World(image_size=8, renderer="tiny", segmentation=False) as tiny:  # no EGL plugin to lose
+        assert tiny.capture().segmentation is None
 
 
 def test_teleport_is_exact(world):

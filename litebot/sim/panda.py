@@ -15,6 +15,8 @@ Facts about PyBullet's ``franka_panda/panda.urdf`` this module is built on (thes
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pybullet as p
 import pybullet_data
@@ -92,6 +94,29 @@ def pose_error(X_a: np.ndarray, X_b: np.ndarray):
     _, q_a = matrix_to_pose(X_a)
     _, q_b = matrix_to_pose(X_b)
     return float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])), float(quat_angle_between(q_a, q_b))
+
+
+def _link_error(body: int, link: int, client: int, position, quat):
+    """:func:`pose_error` of a link's pose against ``(position, quat)`` (metres; a unit
+    quaternion [x, y, z, w]), read straight from PyBullet's position and quaternion.
+
+    The IK refinement asks this a few hundred times a move; going through 4x4 matrices and back
+    (:func:`pose_error` of :func:`_link_pose`) cost ~0.7 ms a call, this ~10 us. The angle is
+    ``quat_angle_between``'s, ``2 atan2(|v|, |w|)`` of the relative rotation ``q q_link^-1``.
+    """
+    state = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=client)
+    (x, y, z), (ax, ay, az, aw) = state[4], state[5]
+    bx, by, bz, bw = quat
+    na = math.sqrt(ax * ax + ay * ay + az * az + aw * aw)
+    nb = math.sqrt(bx * bx + by * by + bz * bz + bw * bw)
+    # q_b (x) q_a^-1 = (w_a w_b + v_a.v_b,  w_a v_b - w_b v_a - v_b x v_a), then normalised
+    w = aw * bw + ax * bx + ay * by + az * bz
+    vx = aw * bx - bw * ax - (by * az - bz * ay)
+    vy = aw * by - bw * ay - (bz * ax - bx * az)
+    vz = aw * bz - bw * az - (bx * ay - by * ax)
+    angle = 2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / (na * nb), abs(w) / (na * nb))
+    px, py, pz = position
+    return math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2), angle
 
 
 class PandaKinematics:
@@ -173,7 +198,7 @@ class PandaKinematics:
             _set_joints(self.body, self.client, q)
         best = (np.inf, np.inf, q)
         for i in range(rounds + 1):
-            err_p, err_a = pose_error(_link_pose(self.body, EE_LINK, self.client), X_WE)
+            err_p, err_a = _link_error(self.body, EE_LINK, self.client, pos, quat)
             if err_p + 0.05 * err_a < best[0] + 0.05 * best[1]:
                 best = (err_p, err_a, q.copy())
             if (err_p < 1e-5 and err_a < 1e-4) or i == rounds:
@@ -298,12 +323,13 @@ class Panda:
 
     def wait_until_still(self, max_s: float = 1.0, tol: float = 2e-5) -> None:
         """Step physics until the arm is at its target and at rest, at most ``max_s`` seconds."""
+        target = self.q_target[:7].tolist()
         for _ in range(int(max_s * 240)):
             p.stepSimulation(physicsClientId=self.client)
-            q = self.joints()
-            vel = np.array([s[1] for s in p.getJointStates(self.body, list(ARM_JOINTS),
-                                                            physicsClientId=self.client)])
-            if np.max(np.abs(q[:7] - self.q_target[:7])) < tol and np.max(np.abs(vel)) < 1e-3:
+            # one read of the arm's joints a step: positions and velocities together
+            states = p.getJointStates(self.body, ARM_JOINTS, physicsClientId=self.client)
+            if (max(abs(s[0] - g) for s, g in zip(states, target)) < tol
+                    and max(abs(s[1]) for s in states) < 1e-3):
                 break
 
     # -- gripper -----------------------------------------------------------------------------
