@@ -263,7 +263,7 @@ def camera_error_mm(X_motion: np.ndarray, p_W_demo: np.ndarray, X_WC_demo: np.nd
 
 
 def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation,
-                  trim: float = 0.8, stride: int = 2) -> float:
+                  trim: float = 0.8, stride: int = 2, foreground=None) -> float:
     """Mean distance from the demo object's points, in the demo camera's frame, to the nearest
     live foreground point in the live camera's frame (the closest ``trim`` share), mm.
 
@@ -271,13 +271,17 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
     it (3.5), and blind to a symmetric object's equivalent poses (the lego brick turned by 90
     degrees looks the same), which a per-point correspondence is not. ``inf`` when nothing
     stands on the table in the live view.
+
+    ``foreground`` is the live capture's :class:`~litebot.foreground.Foreground` when the caller
+    has it already (the estimate's, :attr:`MotionEstimate.foreground`); by default it is fitted
+    here with :func:`~litebot.foreground.foreground_from_depth`'s defaults.
     """
     from scipy.spatial import cKDTree
 
     from .camera import depth_to_points
     from .foreground import foreground_from_depth
 
-    fg = foreground_from_depth(live.depth, live.K, far=live.far)
+    fg = foreground if foreground is not None else foreground_from_depth(live.depth, live.K, far=live.far)
     if not fg or not fg.mask.any():
         return float("inf")
     mask = np.zeros_like(fg.mask)
@@ -471,7 +475,8 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
             done = None  # the error is checked after the move (line 10)
         else:
             p = _demo_points(est, features, pairs, config.error_points)
-            err = view_error_mm(p, obs_demo.X_WC, live) if p is not None else kp_err
+            err = (view_error_mm(p, obs_demo.X_WC, live, foreground=est.foreground)
+                   if p is not None else kp_err)
             X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
             X_target = X_motion @ X_WE_demo
             X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)

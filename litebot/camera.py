@@ -207,8 +207,13 @@ def depth_buffer_to_metres(buffer: np.ndarray, near: float, far: float) -> np.nd
     >>> depth_buffer_to_metres(np.array([0.0, 1.0]), near=0.01, far=10.0)
     array([ 0.01, 10.  ], dtype=float32)
     """
-    d = np.asarray(buffer, dtype=np.float64)
-    return (far * near / (far - (far - near) * d)).astype(np.float32)
+    # in place on one float64 copy: the same operations, so the same bits, as
+    # far * near / (far - (far - near) * d), without three temporaries of a frame each
+    d = np.array(buffer, dtype=np.float64)
+    d *= -(far - near)
+    d += far
+    np.divide(far * near, d, out=d)
+    return d.astype(np.float32)
 
 
 def valid_depth(depth: np.ndarray, far: float, margin: float = 1e-3) -> np.ndarray:

@@ -319,6 +319,9 @@ class MotionEstimate:
     icp : ICPResult or None
         The chosen ICP fit.
     matches : Matches or None
+    foreground : Foreground or None
+        The live capture's depth foreground (None when the config needs none), for a caller
+        that measures on the same object pixels (:func:`litebot.align.view_error_mm`).
     message : str
         Why nothing could be estimated, when nothing could. Falsy then.
     """
@@ -335,6 +338,7 @@ class MotionEstimate:
     alignment: Alignment | None = None
     icp: ICPResult | None = None
     matches: Matches | None = None
+    foreground: Foreground | None = None
     message: str = ""
 
     @property
@@ -775,7 +779,7 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     counts["inliers"] = n_in
     reliable = bool(alignment) and n_in >= config.min_inliers and share >= config.min_inlier_share
     kw = dict(n_inliers=n_in, inlier_share=share, rms_keypoints=rms_kp, alignment=alignment,
-              matches=matches)
+              matches=matches, foreground=fg_live)
 
     if not config.use_icp:
         if not alignment:

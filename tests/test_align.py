@@ -53,6 +53,13 @@ def test_closed_loop_converges_on_the_mug_of_table_4_1():
     it = res.iterations[0]
     assert it.counts["keypoints_live"] > 0 and "capture" in it.seconds and it.step.shape == (4, 4)
     assert res.to_json()["iterations"][0]["index"] == 0
+    # the error reuses the estimate's live foreground: the figure it would compute itself
+    from litebot.align import _demo_points, view_error_mm
+    last = res.iterations[-1]
+    assert last.estimate.foreground is not None
+    features = prepare_demo(demo.context, EstimateConfig())
+    p = _demo_points(last.estimate, features, None, AlignConfig().error_points)
+    assert view_error_mm(p, demo.context.X_WC, last.live) == last.error_mm
 
 
 def test_thesis_loop_ends_after_one_pass():
