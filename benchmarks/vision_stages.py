@@ -3,7 +3,7 @@
 For each image size, each object's demo/live pair (tests/test_estimate.py's scenes: Table 4.1's
 motions, one wrist pose 0.7 m above the midpoint) is rendered, the demonstration is prepared once
 (prepare_demo, not timed: it is done once per demonstration) and the live side is estimated
-``--repeats`` times. Prints the median seconds of each stage as a markdown table, with the total
+``--repeats`` times, the objects taking turns. Prints the median seconds of each stage as a markdown table, with the total
 of every stage after the render, then per object the matches after each stage and the errors
 of the estimated motion (translation of the object's origin; rotation raw and symmetry-aware),
 and a last line with the median and worst object's total per size against issue 4's target
@@ -35,18 +35,25 @@ STAGES = ("foreground", "orb", "matching", "gms", "segmentation", "outlier", "li
 
 
 def run(size: int, repeats: int, config: EstimateConfig, warmup: int = 2):
-    rows = {}
+    scenes = {}
     for name in CASES:
         t0 = time.perf_counter()
-        (obs_demo, obs_live), (X_demo, X_live) = scene_pair(name, image_size=size)
+        (obs_demo, obs_live), poses = scene_pair(name, image_size=size)
         render = obs_live.meta.get("render_seconds", (time.perf_counter() - t0) / 2)
-        demo = prepare_demo(obs_demo, config)
-        for _ in range(warmup):  # first calls pay for imports, allocations and OpenCV's set-up
-            estimate_motion(obs_demo, obs_live, config, demo)
-        runs = [estimate_motion(obs_demo, obs_live, config, demo) for _ in range(repeats)]
-        est = runs[-1]
-        med = {k: float(np.median([r.seconds.get(k, 0.0) for r in runs])) for k in STAGES}
-        med["total"] = float(np.median([r.seconds["total"] for r in runs]))
+        scenes[name] = (obs_demo, obs_live, poses, render, prepare_demo(obs_demo, config))
+    # the objects take turns, repeat by repeat: this machine's speed drifts over tens of seconds,
+    # and a slow spell then falls on every object alike instead of on whichever ran in it
+    runs = {name: [] for name in scenes}
+    for i in range(warmup + repeats):  # the first calls pay for imports, allocations, OpenCV's set-up
+        for name, (obs_demo, obs_live, _, _, demo) in scenes.items():
+            est = estimate_motion(obs_demo, obs_live, config, demo)
+            if i >= warmup:
+                runs[name].append(est)
+    rows = {}
+    for name, (_, _, (X_demo, X_live), render, _) in scenes.items():
+        est = runs[name][-1]
+        med = {k: float(np.median([r.seconds.get(k, 0.0) for r in runs[name]])) for k in STAGES}
+        med["total"] = float(np.median([r.seconds["total"] for r in runs[name]]))
         rows[name] = (render, med, est, motion_errors(name, est.X_motion, X_demo, X_live))
     return rows
 
