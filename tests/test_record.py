@@ -161,7 +161,8 @@ def test_perform_reads_steps_and_repeats(recorder):
 # -- the five demonstrations, replayed in their own scenes -------------------------------------
 
 def _replay_in_scene(demo):
-    with World.from_trial(SUITE[f"{demo.task}-demo"], image_size=64) as world:
+    # no pictures needed, and the module's world holds this process's EGL renderer
+    with World.from_trial(SUITE[f"{demo.task}-demo"], image_size=64, renderer="tiny") as world:
         rest_height(world, demo.task)  # the pick check measures the lift from the resting height
         result = rec.replay(demo, world, steps=200)
         return result, check(world, demo.task)

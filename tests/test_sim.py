@@ -27,7 +27,8 @@ def scene(task, xy, yaw, **kw):
 
 @pytest.fixture(scope="module")
 def world():
-    with World(image_size=128) as w:
+    # TinyRenderer: one EGL world at a time per process, and the tests below open their own
+    with World(image_size=128, renderer="tiny") as w:
         yield w
 
 
@@ -72,20 +73,17 @@ def test_ik_link_error_equals_pose_error(world):
     assert _link_error(kin.body, EE_LINK, kin.client, *matrix_to_pose(X)) == pytest.approx((0, 0), abs=1e-7)
 
 
-def test_segmentation_can_be_left_out_of_captures(world):
-    # toggled on the module's world: closing another EGL world would take the plugin's context
-    # down with it for every world of the process
-    world.move_to(start_pose([0.5, 0.0], 0.62), teleport=True)
-    a = world.capture()
-    world.segmentation = False
-    try:
-        b = world.capture()
-    finally:
-        world.segmentation = True
+@pytest.mark.parametrize("renderer", ["auto", "tiny"])
+def test_segmentation_can_be_left_out_of_captures(renderer):
+    with scene("mug", [0.5, 0.0], 0.0, image_size=96, renderer=renderer) as w, \
+            World(image_size=8, renderer="tiny", segmentation=False) as lean:
+        w.move_to(start_pose([0.5, 0.0], 0.62), teleport=True)
+        a = w.capture()
+        w.segmentation = False  # one world switched, as EGL serves one world a process
+        b = w.capture()
+        assert lean.capture().segmentation is None
     assert b.segmentation is None and a.segmentation is not None
     assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
-    with World(image_size=8, renderer="tiny", segmentation=False) as tiny:  # no EGL plugin to lose
-        assert tiny.capture().segmentation is None
 
 
 def test_teleport_is_exact(world):
@@ -145,11 +143,34 @@ def test_projected_object_lands_on_its_pixels():
 
 
 def test_worlds_do_not_share_state():
-    with World(image_size=32) as a, World(image_size=32) as b:
+    with World(image_size=32, renderer="tiny") as a, World(image_size=32, renderer="tiny") as b:
         assert a.client != b.client
         a.move_to(start_pose([0.5, 0.1], 0.6), teleport=True)
         b.move_to(start_pose([0.4, -0.1], 0.7), teleport=True)
         assert np.linalg.norm(a.ee_pose()[:3, 3] - b.ee_pose()[:3, 3]) > 0.1
+
+
+def test_one_egl_world_at_a_time():
+    """PyBullet's EGL plugin serves one world per process: a second world's captures showed the
+    first one's scene, and closing either crashed the other. So the second gets TinyRenderer
+    (auto, with a warning) or an error (egl); once the first closes, EGL is free again."""
+    from litebot.sim import RendererError, RendererFallbackWarning
+
+    with scene("jenga", [0.5, 0.0], 0.3, image_size=64) as first:
+        if first.renderer != "egl":
+            pytest.skip("EGL renderer not available here")
+        with pytest.raises(RendererError, match="WorldProcess"):
+            World(image_size=32, renderer="egl")
+        with pytest.warns(RendererFallbackWarning, match="TinyRenderer"):
+            second = World(image_size=32)
+        with second:
+            assert second.renderer == "tiny"
+        first.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+        assert first.objects["jenga"].body in first.capture().segmentation  # its own scene still
+    with scene("mug", [0.5, 0.0], 0.0, image_size=64) as again:
+        assert again.renderer == "egl"
+        again.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+        assert again.objects["mug"].body in again.capture().segmentation
 
 
 def test_renderers_agree_on_depth_and_segmentation():

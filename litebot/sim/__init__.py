@@ -5,10 +5,10 @@
 """
 
 from .panda import UnreachableError
-from .world import RendererError, World, start_pose
+from .world import RendererError, RendererFallbackWarning, World, start_pose
 
-__all__ = ["World", "UnreachableError", "RendererError", "start_pose", "api_version",
-           "SIMULATORS", "world_class"]
+__all__ = ["World", "UnreachableError", "RendererError", "RendererFallbackWarning", "start_pose",
+           "api_version", "SIMULATORS", "world_class"]
 
 #: Where a simulated world runs: a process of its own (:mod:`litebot.sim.process`) or the caller's.
 SIMULATORS = ("process", "inline")

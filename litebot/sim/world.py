@@ -54,6 +54,21 @@ class RendererError(RuntimeError):
     """The renderer asked for cannot be used here."""
 
 
+class RendererFallbackWarning(UserWarning):
+    """``renderer="auto"`` took TinyRenderer although EGL loads here (another EGL world is open)."""
+
+
+#: The client of this process's open EGL world, if one is open. PyBullet's EGL plugin serves one
+#: world per process: measured, once a second world loads it, the first world's captures show the
+#: second's scene (or nothing at all), and closing either ends the process's EGL display under
+#: the other, whose next capture crashes the process (a segmentation fault).
+_EGL_WORLD = None
+
+_EGL_BUSY = ("an EGL world is open in this process already (client {}): PyBullet's EGL plugin "
+             "renders one world per process (a second one's captures show the other scene, and "
+             "closing either crashes the other). ")
+
+
 @contextlib.contextmanager
 def _quiet_stdout(stderr: bool = False):
     """Silence what PyBullet's C code prints (EGL banners) while keeping Python's own streams;
@@ -113,7 +128,11 @@ class World(Closeable):
 
     Plane, ``table/table.urdf`` at ``[0.6, 0, -0.2]`` turned 90 degrees about z, the fixed-base
     Franka Panda at the origin, objects dropped onto the table. Several worlds in one process
-    never share state: each has its own client id.
+    never share state: each has its own client id. Only one of them at a time can render with
+    EGL, though (PyBullet's plugin serves one world per process): while an EGL world is open,
+    ``renderer="auto"`` gives the next world TinyRenderer with a
+    :class:`RendererFallbackWarning` and ``renderer="egl"`` raises :class:`RendererError`. Worlds
+    in processes of their own (:class:`~litebot.sim.process.WorldProcess`) each have EGL.
 
     Parameters
     ----------
@@ -156,16 +175,28 @@ class World(Closeable):
             raise ValueError(f"table must be 'wood' or 'grey', got {table!r}")
         width, height = (image_size, image_size) if np.isscalar(image_size) else image_size
         self.camera = CameraModel(width, height, fov_deg=60.0, near=0.01, far=10.0)
+        global _EGL_WORLD
+        busy = _EGL_WORLD is not None and p.isConnected(_EGL_WORLD)
+        if busy and renderer == "egl" and not gui:
+            raise RendererError(_EGL_BUSY.format(_EGL_WORLD) + (
+                "Close that world first, pass renderer='tiny', or run this one in a process of "
+                "its own (litebot.sim.process.WorldProcess)"))
         with _quiet_stdout():
             self.client = p.connect(p.GUI if gui else p.DIRECT)
         self.gui = gui
         self.renderer = "tiny"
         if gui:
             self.renderer = "egl"  # the GUI's own OpenGL context serves the hardware path
+        elif renderer == "auto" and busy:
+            warnings.warn(_EGL_BUSY.format(_EGL_WORLD) + (
+                "This world renders with TinyRenderer instead; close the other first, or run "
+                "this one in a process of its own (litebot.sim.process.WorldProcess)."),
+                RendererFallbackWarning, stacklevel=2)
         elif renderer in ("auto", "egl"):
             # the plugin must come before any URDF, else frames come out blank
             if _load_egl(self.client):
                 self.renderer = "egl"
+                _EGL_WORLD = self.client
             elif renderer == "egl":
                 self.close()
                 raise RendererError(
@@ -203,6 +234,9 @@ class World(Closeable):
         """Disconnect the world's clients. Safe to call twice."""
         if getattr(self, "robot", None) is not None:
             self.robot.close()
+        global _EGL_WORLD
+        if self.client is not None and self.client == _EGL_WORLD:
+            _EGL_WORLD = None
         if self.client is not None and p.isConnected(self.client):
             with _quiet_stdout():
                 p.disconnect(self.client)
