@@ -60,6 +60,12 @@ def test_frames_larger_than_the_shared_buffer_still_arrive(pair):
     np.testing.assert_array_equal(remote.shoulder_view((200, 150)), local.shoulder_view((200, 150)))
 
 
+def test_a_world_without_segmentation_sends_none():
+    with WorldProcess(DEFAULT_TRIAL, image_size=32, renderer="tiny", segmentation=False) as robot:
+        obs = robot.capture()
+    assert obs.segmentation is None and obs.rgb.shape == (32, 32, 3) and obs.depth.shape == (32, 32)
+
+
 def test_errors_cross_the_pipe_as_themselves(pair):
     remote, _ = pair
     X = start_pose([0.5, 0.0])
