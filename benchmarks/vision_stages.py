@@ -1,14 +1,14 @@
 """Time each stage of litebot.estimate.estimate_motion on the thesis's five objects.
 
 For each image size, each object's demo/live pair (tests/test_estimate.py's scenes: Table 4.1's
-motions, one wrist pose 0.7 m above the midpoint) is rendered, the demonstration is prepared once
-(prepare_demo, not timed: it is done once per demonstration) and the live side is estimated
-``--repeats`` times, the objects taking turns. Prints the median seconds of each stage as a markdown table, with the total
-of every stage after the render, then per object the matches after each stage and the errors
-of the estimated motion (translation of the object's origin; rotation raw and symmetry-aware),
-and a last line with the median and worst object's total per size against issue 4's target
-(30 ms at 512, 60 ms at 1024). Two untimed warm-up calls precede the repeats; the machine is
-shared, so read medians of several runs.
+motions, one wrist pose 0.7 m above the midpoint) is rendered, the demonstration is prepared
+once (prepare_demo, not timed: it is done once per demonstration) and the live side is estimated
+``--repeats`` times, the objects taking turns. Prints the median seconds of each stage as a
+markdown table, with the total of every stage after the render, then per object the matches
+after each stage and the errors of the estimated motion (translation of the object's origin;
+rotation raw and symmetry-aware), and a last line with the median and worst object's total per
+size against issue 4's target (30 ms at 512, 60 ms at 1024). Two untimed warm-up rounds
+precede the repeats; the machine is shared, so read medians of several runs.
 
     .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 15] [--warmup 2]
 """

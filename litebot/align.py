@@ -42,6 +42,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
+from .foreground import Foreground
 from .lifting import lift_matches
 from .robot import Observation, Robot
 from .rotations import matrix_to_quat, pose_to_matrix, quat_slerp
@@ -263,7 +264,8 @@ def camera_error_mm(X_motion: np.ndarray, p_W_demo: np.ndarray, X_WC_demo: np.nd
 
 
 def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation,
-                  trim: float = 0.8, stride: int = 2, foreground=None) -> float:
+                  trim: float = 0.8, stride: int = 2,
+                  foreground: Foreground | None = None) -> float:
     """Mean distance from the demo object's points, in the demo camera's frame, to the nearest
     live foreground point in the live camera's frame (the closest ``trim`` share), mm.
 
@@ -274,7 +276,10 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
 
     ``foreground`` is the live capture's :class:`~litebot.foreground.Foreground` when the caller
     has it already (the estimate's, :attr:`MotionEstimate.foreground`); by default it is fitted
-    here with :func:`~litebot.foreground.foreground_from_depth`'s defaults.
+    here with :func:`~litebot.foreground.foreground_from_depth`'s defaults. The closed loop
+    passes the estimate's, so the error is measured on the pixels the estimate used: with the
+    default :class:`~litebot.estimate.EstimateConfig` (seed 0, no foreground overrides) the
+    two are the same mask; a config with other foreground settings moves both together.
     """
     from scipy.spatial import cKDTree
 

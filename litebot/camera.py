@@ -213,7 +213,7 @@ def depth_buffer_to_metres(buffer: np.ndarray, near: float, far: float) -> np.nd
     d *= -(far - near)
     d += far
     np.divide(far * near, d, out=d)
-    return d.astype(np.float32)
+    return d.astype(np.float32)[()]  # [()]: a scalar stays a scalar, an array stays itself
 
 
 def valid_depth(depth: np.ndarray, far: float, margin: float = 1e-3) -> np.ndarray:

@@ -111,8 +111,9 @@ def cmd_run(args) -> int:
     corpus = load_corpus(args.demos)
     bot = LiteBot(corpus, config)
     t0 = time.perf_counter()
-    with world_class(args.simulator).from_trial(trial, renderer=config.renderer, image_size=config.image_size,
-                                                segmentation=config.needs_segmentation) as world:
+    world_kwargs = dict(renderer=config.renderer, image_size=config.image_size,
+                        segmentation=config.needs_segmentation)
+    with world_class(args.simulator).from_trial(trial, **world_kwargs) as world:
         t_scene = time.perf_counter() - t0
         recorder = FrameRecorder(world, lambda: world.shoulder_view((240, 180)), pieces=args.gif_pieces)
         recorder.snap()

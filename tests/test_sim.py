@@ -6,11 +6,10 @@ import pytest
 
 from litebot.camera import project_points
 from litebot.robot import Observation, Robot
-from litebot.rotations import euler_xyz_to_quat, pose_to_matrix
+from litebot.rotations import euler_xyz_to_quat, matrix_to_pose, pose_to_matrix
 from litebot.scenes import parse_trial
 from litebot.sim import UnreachableError, World, start_pose, tasks
 from litebot.sim.panda import EE_LINK, _link_error, _link_pose, pose_error
-from litebot.rotations import matrix_to_pose
 from litebot.sim.world import X_HC, HAND_LINK_FACES_MARGIN
 
 # The thesis's five demonstration scenes (issue 3).
@@ -68,6 +67,14 @@ def test_ik_link_error_equals_pose_error(world):
         fast = _link_error(kin.body, EE_LINK, kin.client, pos, quat)
         slow = pose_error(_link_pose(kin.body, EE_LINK, kin.client), X)
         np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-12)
+    # near convergence, where the IK's thresholds (1e-5 m, 1e-4 rad) decide
+    q = kin.rest[:7] + 1e-6
+    X = kin.forward(q)
+    kin.forward(kin.rest)
+    fast = _link_error(kin.body, EE_LINK, kin.client, *matrix_to_pose(X))
+    slow = pose_error(_link_pose(kin.body, EE_LINK, kin.client), X)
+    assert 0 < fast[1] < 1e-4
+    np.testing.assert_allclose(fast, slow, rtol=1e-6, atol=1e-15)
     kin.forward(kin.rest)
     X = _link_pose(kin.body, EE_LINK, kin.client)
     assert _link_error(kin.body, EE_LINK, kin.client, *matrix_to_pose(X)) == pytest.approx((0, 0), abs=1e-7)
@@ -165,12 +172,34 @@ def test_one_egl_world_at_a_time():
             second = World(image_size=32)
         with second:
             assert second.renderer == "tiny"
+        with pytest.warns(RendererFallbackWarning) as caught:  # still held after the tiny one closed
+            World(image_size=16).close()
+        assert caught[0].filename == __file__  # the warning names the caller's line, not ours
         first.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
         assert first.objects["jenga"].body in first.capture().segmentation  # its own scene still
     with scene("mug", [0.5, 0.0], 0.0, image_size=64) as again:
         assert again.renderer == "egl"
         again.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
         assert again.objects["mug"].body in again.capture().segmentation
+
+
+def test_a_world_that_fails_to_build_frees_its_egl_slot(monkeypatch):
+    import litebot.sim.world as world_module
+
+    def broken(client):
+        raise RuntimeError("no arm today")
+
+    monkeypatch.setattr(world_module, "Panda", broken)
+    with pytest.raises(RuntimeError, match="no arm today") as err:
+        World(image_size=16)
+    monkeypatch.undo()
+    assert err.value.__traceback__ is not None  # the half-built world is still referenced there
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", world_module.RendererFallbackWarning)
+        with World(image_size=16) as again:  # yet the slot is free: no fallback warning
+            assert again.renderer in ("egl", "tiny")
 
 
 def test_renderers_agree_on_depth_and_segmentation():

@@ -96,25 +96,42 @@ def pose_error(X_a: np.ndarray, X_b: np.ndarray):
     return float(np.linalg.norm(X_a[:3, 3] - X_b[:3, 3])), float(quat_angle_between(q_a, q_b))
 
 
-def _link_error(body: int, link: int, client: int, position, quat):
-    """:func:`pose_error` of a link's pose against ``(position, quat)`` (metres; a unit
-    quaternion [x, y, z, w]), read straight from PyBullet's position and quaternion.
+def _link_error(body: int, link: int, client: int, position, quat) -> tuple[float, float]:
+    """:func:`pose_error` of a link's pose against a target, read straight from PyBullet's
+    position and quaternion.
+
+    Convention: quaternions are [x, y, z, w].
 
     The IK refinement asks this a few hundred times a move; going through 4x4 matrices and back
-    (:func:`pose_error` of :func:`_link_pose`) cost ~0.7 ms a call, this ~10 us. The angle is
-    ``quat_angle_between``'s, ``2 atan2(|v|, |w|)`` of the relative rotation ``q q_link^-1``.
+    (:func:`pose_error` of :func:`_link_pose`) cost ~0.7 ms a call, this ~10 us.
+
+    Parameters
+    ----------
+    body, link, client : int
+        The PyBullet body, its link index and the client.
+    position : sequence of 3 floats
+        Target position, metres.
+    quat : sequence of 4 floats
+        Target orientation, a quaternion [x, y, z, w] (need not be exactly unit).
+
+    Returns
+    -------
+    position_error : float
+        Metres.
+    angle_error : float
+        Radians in [0, pi]: ``quat_angle_between``'s ``2 atan2(|v|, |w|)`` of the relative
+        rotation ``q q_link^-1``.
     """
     state = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=client)
     (x, y, z), (ax, ay, az, aw) = state[4], state[5]
     bx, by, bz, bw = quat
-    na = math.sqrt(ax * ax + ay * ay + az * az + aw * aw)
-    nb = math.sqrt(bx * bx + by * by + bz * bz + bw * bw)
-    # q_b (x) q_a^-1 = (w_a w_b + v_a.v_b,  w_a v_b - w_b v_a - v_b x v_a), then normalised
+    # q_b (x) q_a^-1 = (w_a w_b + v_a.v_b,  w_a v_b - w_b v_a - v_b x v_a); atan2 takes the
+    # ratio |v| / |w|, so neither quaternion needs normalising first
     w = aw * bw + ax * bx + ay * by + az * bz
     vx = aw * bx - bw * ax - (by * az - bz * ay)
     vy = aw * by - bw * ay - (bz * ax - bx * az)
     vz = aw * bz - bw * az - (bx * ay - by * ax)
-    angle = 2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / (na * nb), abs(w) / (na * nb))
+    angle = 2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz), abs(w))
     px, py, pz = position
     return math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2), angle
 

@@ -14,6 +14,7 @@ import pkgutil
 import sys
 import time
 import warnings
+import weakref
 from typing import Dict, Optional
 
 import numpy as np
@@ -58,15 +59,33 @@ class RendererFallbackWarning(UserWarning):
     """``renderer="auto"`` took TinyRenderer although EGL loads here (another EGL world is open)."""
 
 
-#: The client of this process's open EGL world, if one is open. PyBullet's EGL plugin serves one
-#: world per process: measured, once a second world loads it, the first world's captures show the
-#: second's scene (or nothing at all), and closing either ends the process's EGL display under
-#: the other, whose next capture crashes the process (a segmentation fault).
-_EGL_WORLD = None
+#: This process's open EGL world, as a weak reference (None when there is none). PyBullet's EGL
+#: plugin serves one world per process: measured, once a second world loads it, the first world's
+#: captures show the second's scene (or nothing at all), and closing either ends the process's
+#: EGL display under the other, whose next capture crashes the process (a segmentation fault).
+_EGL_OWNER = None
 
 _EGL_BUSY = ("an EGL world is open in this process already (client {}): PyBullet's EGL plugin "
              "renders one world per process (a second one's captures show the other scene, and "
              "closing either crashes the other). ")
+
+
+def _egl_world():
+    """The open EGL world of this process, or None (a world closed or collected is not open)."""
+    world = _EGL_OWNER() if _EGL_OWNER is not None else None
+    if world is None or world.client is None or not p.isConnected(world.client):
+        return None
+    return world
+
+
+def _outside_package_stacklevel() -> int:
+    """The ``stacklevel`` that names the first caller outside ``litebot/sim`` (the line that
+    asked for the world, whether through ``World(...)`` or ``World.from_trial(...)``)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) == here:
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 @contextlib.contextmanager
@@ -132,7 +151,9 @@ class World(Closeable):
     EGL, though (PyBullet's plugin serves one world per process): while an EGL world is open,
     ``renderer="auto"`` gives the next world TinyRenderer with a
     :class:`RendererFallbackWarning` and ``renderer="egl"`` raises :class:`RendererError`. Worlds
-    in processes of their own (:class:`~litebot.sim.process.WorldProcess`) each have EGL.
+    in processes of their own (:class:`~litebot.sim.process.WorldProcess`) each have EGL. A GUI
+    world draws with its window's OpenGL and holds no EGL slot (a GUI world beside an EGL one in
+    the same process is untested).
 
     Parameters
     ----------
@@ -156,7 +177,8 @@ class World(Closeable):
         Render the simulator's body-id map with each capture (:attr:`Observation.segmentation`).
         It is ground truth a real camera lacks, and EGL draws it in a second pass (measured at
         512 px: 37 ms a frame with it, 30 ms without), so a run whose pipeline never reads it
-        (the depth foreground stands in for it) can turn it off; captures then carry None.
+        (the depth foreground stands in for it) can turn it off; captures then carry None. The
+        attribute of the same name may be switched between captures.
 
     Examples
     --------
@@ -169,36 +191,43 @@ class World(Closeable):
     def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
                  table: str = "wood", time_step: float = 1.0 / 240.0, light_direction=None,
                  segmentation: bool = True):
+        self.client, self.gui, self.robot = None, gui, None
         if renderer not in RENDERERS:
             raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
         if table not in ("wood", "grey"):
             raise ValueError(f"table must be 'wood' or 'grey', got {table!r}")
         width, height = (image_size, image_size) if np.isscalar(image_size) else image_size
         self.camera = CameraModel(width, height, fov_deg=60.0, near=0.01, far=10.0)
-        global _EGL_WORLD
-        busy = _EGL_WORLD is not None and p.isConnected(_EGL_WORLD)
-        if busy and renderer == "egl" and not gui:
-            raise RendererError(_EGL_BUSY.format(_EGL_WORLD) + (
+        busy = None if gui else _egl_world()
+        if busy is not None and renderer == "egl":
+            raise RendererError(_EGL_BUSY.format(busy.client) + (
                 "Close that world first, pass renderer='tiny', or run this one in a process of "
-                "its own (litebot.sim.process.WorldProcess)"))
+                "its own (litebot.sim.process.WorldProcess)."))
         with _quiet_stdout():
             self.client = p.connect(p.GUI if gui else p.DIRECT)
-        self.gui = gui
+        try:
+            self._build(gui, renderer, busy, table, time_step, light_direction, segmentation)
+        except BaseException:
+            self.close()  # a half-built world must not keep its client, nor the EGL slot
+            raise
+
+    def _build(self, gui, renderer, busy, table, time_step, light_direction, segmentation):
+        """The rest of ``__init__`` once the client is connected (``busy``: the open EGL world)."""
+        global _EGL_OWNER
         self.renderer = "tiny"
         if gui:
             self.renderer = "egl"  # the GUI's own OpenGL context serves the hardware path
-        elif renderer == "auto" and busy:
-            warnings.warn(_EGL_BUSY.format(_EGL_WORLD) + (
+        elif renderer == "auto" and busy is not None:
+            warnings.warn(_EGL_BUSY.format(busy.client) + (
                 "This world renders with TinyRenderer instead; close the other first, or run "
                 "this one in a process of its own (litebot.sim.process.WorldProcess)."),
-                RendererFallbackWarning, stacklevel=2)
+                RendererFallbackWarning, stacklevel=_outside_package_stacklevel())
         elif renderer in ("auto", "egl"):
             # the plugin must come before any URDF, else frames come out blank
             if _load_egl(self.client):
                 self.renderer = "egl"
-                _EGL_WORLD = self.client
+                _EGL_OWNER = weakref.ref(self)
             elif renderer == "egl":
-                self.close()
                 raise RendererError(
                     "the EGL renderer did not load; install Debian's libegl1 libegl-mesa0 "
                     "libgl1-mesa-dri (make setup does), or pass renderer='tiny'")
@@ -234,9 +263,9 @@ class World(Closeable):
         """Disconnect the world's clients. Safe to call twice."""
         if getattr(self, "robot", None) is not None:
             self.robot.close()
-        global _EGL_WORLD
-        if self.client is not None and self.client == _EGL_WORLD:
-            _EGL_WORLD = None
+        global _EGL_OWNER
+        if _EGL_OWNER is not None and _EGL_OWNER() is self:
+            _EGL_OWNER = None
         if self.client is not None and p.isConnected(self.client):
             with _quiet_stdout():
                 p.disconnect(self.client)
@@ -354,7 +383,8 @@ class World(Closeable):
         -------
         Observation
             rgb (H, W, 3) uint8, metric depth (H, W) float32, segmentation (H, W) int32 (body ids,
-            -1 for background; None when the world renders none), view and projection matrices, K, X_WC, X_WE and the renderer.
+            -1 for background; None when the world renders none), view and projection matrices,
+            K, X_WC, X_WE and the renderer.
         """
         X_WC = self.camera_pose()
         return self.render(X_WC, self.camera, X_WE=self.ee_pose())
