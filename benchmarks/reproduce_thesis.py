@@ -22,22 +22,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from litebot.evaluate import METHODS, run_label, run_sweep  # noqa: E402
+from litebot.evaluate import METHODS, format_value, run_label, run_sweep  # noqa: E402
 from litebot.report import resources_comparison  # noqa: E402
 
 #: How the thesis's setting is recorded (data/record_demos.py's options).
 THESIS_SETTING = ["--table", "grey", "--renderer", "tiny", "--size", "1024"]
-
-
-def _mib(x) -> str:
-    return "-" if x is None or not math.isfinite(x) else f"{x:.0f}"
 
 
 def comparison(sweeps, thesis: dict) -> str:
@@ -50,9 +45,10 @@ def comparison(sweeps, thesis: dict) -> str:
             s = run["summary"]
             ref = thesis["table_4_2"]["methods"].get(run["method"]) if run["preset"] == "thesis" else None
             theirs = "-" if ref is None else f"{100 * ref['success_rate']:.0f}%"
+            mib = " | ".join(format_value(x, ".0f") for x in (
+                memory.peak_rss_mib, memory.simulator_peak_rss_mib, memory.total_peak_rss_mib))
             rows.append(f"| {run_label(run, [run])} | {setting} | {100 * s['success_rate']:.0f}% "
-                        f"({s['successes']}/{s['trials']}) | {theirs} | {_mib(memory.peak_rss_mib)} "
-                        f"| {_mib(memory.simulator_peak_rss_mib)} | {_mib(memory.total_peak_rss_mib)} "
+                        f"({s['successes']}/{s['trials']}) | {theirs} | {mib} "
                         f"| {s['align_seconds_median']:.2f} |")
     mem, t = thesis["memory"], thesis["time"]
     rows.append("")

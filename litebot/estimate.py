@@ -249,12 +249,6 @@ class ObjectCloud:
         """Cluster labels of pixels ``(rows, cols)`` (integer arrays), 0 off the foreground."""
         return self.cells[rows // self.cell, cols // self.cell] * self.mask[rows, cols]
 
-    @property
-    def labels(self) -> np.ndarray:
-        """The cluster label map, ndarray of shape (H, W), int32 (0 off the foreground)."""
-        rows, cols = np.indices(self.mask.shape, sparse=True)
-        return self.label_at(rows, cols).astype(np.int32)
-
 
 @dataclass(frozen=True)
 class DemoFeatures:

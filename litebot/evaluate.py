@@ -555,7 +555,7 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         if todo:
             poses = demo_poses if demo_poses is not None else demo_object_poses(simulator=simulator)
             _run_todo(todo, out / "partial.jsonl", done, demos, poses, perturbation, bot_factory,
-                      context, progress, (simulator, table))
+                      context, progress, simulator, table)
     finally:
         if client is not None:
             client.close()
@@ -566,11 +566,12 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
 
 
 def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_factory, context,
-              progress, world=("process", "wood")) -> None:
+              progress, simulator="process", table="wood") -> None:
     from tqdm.auto import tqdm
     with context, partial.open("a") as sink:
         parallel = Parallel(return_as="generator_unordered")
-        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, *world)
+        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, simulator,
+                                     table)
                  for run, trial in todo)
         bar = tqdm(total=len(todo), desc="litebot eval", unit="trial", disable=not progress)
         try:
@@ -620,7 +621,9 @@ def run_label(run: dict, runs: List[dict]) -> str:
     return label
 
 
-def _fmt(x, spec: str, unit: str = "") -> str:
+def format_value(x, spec: str, unit: str = "") -> str:
+    """``x`` formatted with ``spec`` and ``unit`` appended, or ``"-"`` when it is None, NaN or
+    infinite (a figure a run did not measure), for tables and captions."""
     return "-" if not _finite(x) else f"{x:{spec}}{unit}"
 
 
@@ -628,8 +631,8 @@ def cell(stats: Optional[dict]) -> str:
     """One Table 4.2 cell: ``d=0.0051m θ=25.8° n=95.4 s=80%``."""
     if not stats:
         return "-"
-    return (f"d={_fmt(stats['translation_error_m'], '.4f', 'm')} θ={_fmt(stats['rotation_error_deg'], '.1f', '°')} "
-            f"n={_fmt(stats['matches'], '.1f')} s={_fmt(100 * stats['success_rate'], '.0f', '%')}")
+    return (f"d={format_value(stats['translation_error_m'], '.4f', 'm')} θ={format_value(stats['rotation_error_deg'], '.1f', '°')} "
+            f"n={format_value(stats['matches'], '.1f')} s={format_value(100 * stats['success_rate'], '.0f', '%')}")
 
 
 def caption(results: dict) -> str:
@@ -638,13 +641,13 @@ def caption(results: dict) -> str:
     for run in results["runs"]:
         s = run["summary"]
         sim = s.get("simulator_peak_rss_mib")
-        memory = (f"peak RSS {_fmt(s['peak_rss_mib'], '.0f')} MiB LiteBot's process"
-                  + (f", simulator's process {_fmt(sim, '.0f')} MiB" if _finite(sim)
+        memory = (f"peak RSS {format_value(s['peak_rss_mib'], '.0f')} MiB LiteBot's process"
+                  + (f", simulator's process {format_value(sim, '.0f')} MiB" if _finite(sim)
                      else " with the simulator in it"))
         parts.append(f"{run_label(run, results['runs'])}: {s['successes']}/{s['trials']} "
-                     f"({_fmt(100 * s['success_rate'], '.1f', '%')}), {memory} "
-                     f"(run's own +{_fmt(s['run_rss_increase_mib'], '.0f')} MiB), live capture to aligned "
-                     f"median {_fmt(s['align_seconds_median'], '.2f')} s"
+                     f"({format_value(100 * s['success_rate'], '.1f', '%')}), {memory} "
+                     f"(run's own +{format_value(s['run_rss_increase_mib'], '.0f')} MiB), live capture to aligned "
+                     f"median {format_value(s['align_seconds_median'], '.2f')} s"
                      + (f", {s['excluded']} excluded (fell off the table)" if s["excluded"] else ""))
     return (f"Suite {results['suite']!r}, litebot {results['litebot_version']}. " + "; ".join(parts)
             + ". Thesis 4.3: peak 6.58 GiB with the ViT, 874 MiB without it; 6.11 s mean from live "

@@ -377,10 +377,10 @@ def _gms_scale(left, left_all, right, side, turns, threshold_factor) -> np.ndarr
 
 def _grid_cells(p: np.ndarray, side: int, shift=(0.0, 0.0)) -> np.ndarray:
     """Cell index ``x + side * y`` of normalised points ``p`` (N, 2) on a side x side grid moved
-    by ``shift`` cells, -1 off the grid; float32 products, then the shift in float64, as OpenCV."""
-    x, y = p[:, 0] * np.float32(side), p[:, 1] * np.float32(side)
-    x = np.floor(x + shift[0]) if shift[0] else np.floor(x)
-    y = np.floor(y + shift[1]) if shift[1] else np.floor(y)
+    by ``shift`` cells, -1 off the grid. Products and shifts stay in float32 (a Python float
+    added to a float32 array keeps it float32); the tests check the cells against OpenCV's."""
+    x = np.floor(p[:, 0] * np.float32(side) + shift[0])
+    y = np.floor(p[:, 1] * np.float32(side) + shift[1])
     on = (x >= 0) & (y >= 0) & (x < side) & (y < side)
     return np.where(on, x + side * y, -1).astype(np.int64)
 

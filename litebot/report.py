@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from .evaluate import METHOD_LABELS, cell, run_label, run_sweep
+from .evaluate import METHOD_LABELS, cell, format_value, run_label, run_sweep
 from .scenes import OBJECT_NAMES
 from .sim.perturb import Perturbation
 
@@ -167,7 +167,7 @@ def resources_comparison(results: dict, thesis: Optional[dict] = None) -> List[R
 def resources_markdown(rows: Sequence[ResourceRow]) -> str:
     """The 4.3 comparison as a markdown table."""
     def mib(x):
-        return "-" if math.isnan(x) else f"{x:.0f}"
+        return format_value(x, ".0f")
 
     lines = ["| run | LiteBot's process, peak RSS (MiB) | run's own (MiB) | simulator's process (MiB) "
              "| both (MiB) | thesis peak, both (MiB) | live to aligned, mean (s) | thesis (s) |",
