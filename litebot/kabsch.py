@@ -9,6 +9,8 @@ move"), never NaN.
 
 from __future__ import annotations
 
+import itertools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -292,7 +294,8 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     inlier_distance_m : float
         Inlier radius, metres.
     iterations : int
-        Number of random triples (bounded: no adaptive loop).
+        Number of random triples (bounded: no adaptive loop). When the valid pairs make no more
+        distinct triples than this (up to 11 pairs at 200), each triple is tried once instead.
     rng : int or numpy.random.Generator
         Seed or generator, for reproducible samples.
     solver : {"modified", "umeyama"}
@@ -318,7 +321,11 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     rng = np.random.default_rng(rng)
     idx = np.flatnonzero(valid)
     n = len(idx)
-    samples = _distinct_triples(rng, idx, iterations)
+    if n * (n - 1) * (n - 2) // 6 <= iterations:
+        # no more distinct triples than draws: try each once (fewer hypotheses, none missed)
+        samples = idx[np.array(list(itertools.combinations(range(n), 3)))]
+    else:
+        samples = _distinct_triples(rng, idx, iterations)
     R, p_bar, q_bar = _batched_rotations(P[samples], Q[samples])
     Pv, Qv = P[idx], Q[idx]
     # Hypothesis k predicts p = R_k q + c_k with c_k = p_bar_k - R_k q_bar_k. Coordinate by
@@ -327,7 +334,7 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     # tell a clean triple from a contaminated one; the winner's inliers are then counted on all.
     c = p_bar - np.einsum("kij,kj->ki", R, q_bar)
     sub = rng.choice(n, score_points, replace=False) if n > score_points else np.arange(n)
-    d2 = np.zeros((len(sub), iterations))
+    d2 = np.zeros((len(sub), len(samples)))
     for axis in range(3):
         e = Qv[sub] @ R[:, axis, :].T + (c[:, axis] - Pv[sub, axis:axis + 1])
         d2 += e * e

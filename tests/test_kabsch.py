@@ -152,6 +152,20 @@ def test_ransac_is_reproducible(cloud):
     assert np.array_equal(a.R, b.R) and np.array_equal(a.inliers, b.inliers)
 
 
+def test_ransac_tries_every_triple_of_a_few_pairs(rng):
+    # 3 good pairs among 11: one clean triple of 165. 200 random draws would miss it about one
+    # time in three (all 8 seeds would find it one time in 40); with no more triples than draws
+    # each triple is tried once, so every seed finds it
+    Q = rng.uniform(-0.05, 0.05, (11, 3)) + [0.4, 0.0, 0.05]
+    R = Rotation.from_euler("z", 30, degrees=True).as_matrix()
+    P = (Q - Q.mean(0)) @ R.T + Q.mean(0) + [0.02, 0.01, 0.0]
+    P[3:] += rng.uniform(0.03, 0.1, (8, 3)) * rng.choice([-1, 1], (8, 3))
+    for seed in range(8):
+        a = ransac_kabsch(P, Q, inlier_distance_m=0.002, rng=seed)
+        assert a and a.inliers.tolist() == [True] * 3 + [False] * 8, seed
+        assert np.allclose(a.R, R, atol=1e-9)
+
+
 def test_ransac_no_consensus(rng):
     P, Q = rng.normal(size=(30, 3)), rng.normal(size=(30, 3))
     a = ransac_kabsch(P, Q, inlier_distance_m=1e-6)
