@@ -8,7 +8,7 @@ subsample (one k-d tree query and one stack of 3x3 SVDs per iteration for all hy
 refine the one with the lowest trimmed residual on more points. The coarse stage is successive
 halving: every ``halving_every`` iterations the worse half of the hypotheses still running stops
 (hypothesis 0, the initial transform, always runs on), so that most of the queries go to the
-starts that fit. A single start has nothing to rank and goes straight to the refinement.
+starts that fit.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class ICPResult:
     residuals : ndarray of shape (n_yaw,)
         Trimmed RMS residual of every hypothesis when it stopped, metres: at the end of the
         coarse stage, or at the halving that dropped it (so a dropped one is no better than the
-        hypotheses that ran on). Empty for a single start, which has no coarse stage.
+        hypotheses that ran on).
     converged : bool
         Whether the refinement stopped on ``tolerance`` rather than on ``max_iterations``.
     message : str
@@ -158,7 +158,8 @@ def _halving(tree, src, R, t, iterations, trim, tolerance, every):
     alive = np.arange(k)
     done = 0
     while done < iterations:
-        step = iterations - done if not every else min(every, iterations - done)
+        # in steps of `every` while there are more than 3 to drop from, then in one go
+        step = min(every, iterations - done) if every and len(alive) > 3 else iterations - done
         Ra, ta, ra, _, converged = _iterate(tree, src, R[alive], t[alive], step, trim, tolerance)
         R[alive], t[alive], rms[alive] = Ra, ta, ra
         done += step
@@ -244,8 +245,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     trim : float
         Share of closest pairs fitted and scored each iteration (trimmed ICP).
     coarse_points, coarse_iterations : int
-        Subsample size and iterations of the stage that runs all hypotheses together (skipped
-        when ``n_yaw == 1``).
+        Subsample size and iterations of the stage that runs all hypotheses together.
     max_points, max_iterations : int
         Subsample size and iteration cap of the refinement of the winner; the target is
         subsampled to ``2 * max_points``.
@@ -291,12 +291,9 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     R0 = X_init[:3, :3] @ Rk                                      # (K, 3, 3)
     t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
 
-    if n_yaw > 1:
-        R, t, coarse_rms = _halving(tree, subsample(source, coarse_points), R0, t0,
-                                    coarse_iterations, trim, tolerance, halving_every)
-        best = int(np.argmin(coarse_rms))
-    else:  # one start: nothing to rank, so no coarse stage
-        R, t, coarse_rms, best = R0, t0, np.zeros(0), 0
+    R, t, coarse_rms = _halving(tree, subsample(source, coarse_points), R0, t0,
+                                coarse_iterations, trim, tolerance, halving_every)
+    best = int(np.argmin(coarse_rms))
     R, t, rms, its, converged = _iterate(tree, subsample(source, max_points), R[best:best + 1],
                                          t[best:best + 1], max_iterations, trim, tolerance)
     X = np.eye(4)

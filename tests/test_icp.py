@@ -61,12 +61,6 @@ def test_halving_keeps_the_winner_and_the_initial_start(moved):
     assert np.count_nonzero(halved.residuals != full.residuals) >= 6
 
 
-def test_single_start_has_no_coarse_stage(moved):
-    src, tgt, X_true = moved
-    res = icp(src, tgt, X_init=X_true, n_yaw=1)
-    assert res.residuals.shape == (0,) and res.hypothesis == 0 and res.rms < 2e-3
-
-
 def test_given_initial_transform(moved):
     src, tgt, X_true = moved
     X0 = X_true.copy()
