@@ -110,3 +110,17 @@ def test_bad_mask_and_parameters(image):
         detect(image, contrastThreshold=0.1)
     with pytest.raises(ValueError, match="method"):
         detect(image, method="surf")
+
+
+def test_a_reused_detector_gives_what_a_fresh_one_gives():
+    # detect() keeps one OpenCV detector per parameter set; its output must not depend on the
+    # calls before it
+    from litebot.keypoints import DEFAULTS, textured_image, to_gray
+
+    a_img, b_img = textured_image(200, 240, seed=3), textured_image(200, 240, seed=4)
+    detect(b_img, nfeatures=300)
+    a = detect(a_img, nfeatures=300)
+    kps, desc = cv2.ORB_create(**{**DEFAULTS["orb"], "nfeatures": 300}).detectAndCompute(
+        to_gray(a_img), None)
+    assert np.array_equal(a.descriptors, desc)
+    assert np.array_equal(a.uv, cv2.KeyPoint.convert(kps).astype(float) + 0.5)
