@@ -5,10 +5,7 @@ Objects on a table differ mostly by a yaw about the table normal, and ICP from a
 falls into the nearest local minimum. We therefore start it from ``n_yaw`` yaws about the normal
 through the source centroid, run all of them together for a few coarse iterations on a small
 subsample (one k-d tree query and one stack of 3x3 SVDs per iteration for all hypotheses), and
-refine the one with the lowest trimmed residual on more points. The coarse stage is successive
-halving: every ``halving_every`` iterations the worse half of the hypotheses still running stops
-(hypothesis 0, the initial transform, always runs on), so that most of the queries go to the
-starts that fit.
+refine the one with the lowest trimmed residual on more points.
 """
 
 from __future__ import annotations
@@ -17,6 +14,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -37,9 +35,7 @@ class ICPResult:
     yaw : float
         Its starting yaw, radians.
     residuals : ndarray of shape (n_yaw,)
-        Trimmed RMS residual of every hypothesis when it stopped, metres: at the end of the
-        coarse stage, or at the halving that dropped it (so a dropped one is no better than the
-        hypotheses that ran on).
+        Trimmed RMS residual of every hypothesis after the coarse stage, metres.
     converged : bool
         Whether the refinement stopped on ``tolerance`` rather than on ``max_iterations``.
     message : str
@@ -102,22 +98,17 @@ _FLANN_KDTREE_SINGLE = 4
 
 
 class _Target:
-    """Exact nearest-point queries on a fixed cloud, through OpenCV's FLANN k-d tree.
+    """The nearest-point queries of ``tree`` (a ``scipy.spatial.cKDTree``) with the same answers,
+    faster on query points far from the cloud: those of a fan of yaw hypotheses.
 
-    FLANN finds the two nearest target points in float32 (coordinates about the target's
-    centroid). Its distances err by less than ``err`` (a millionth of the coordinates' scale), so
-    its nearest point is the true one whenever the second is more than ``2 err`` farther; the
-    distance to it is then recomputed in float64, as ``scipy.spatial.cKDTree`` computes it. The
-    few query points with a closer second (about one in a thousand) are answered by brute force
-    in float64. The answers equal ``cKDTree.query``'s, ties between equidistant points aside
-    (a test checks it). Measured here on the ICP queries of the five thesis objects (100-1,200
-    points against 600): 1.5 to 2.5 times faster than cKDTree, most of whose cost at these sizes
-    is the call itself.
-
-    Parameters
-    ----------
-    points : ndarray of shape (N, 3)
-        The target points, N >= 2.
+    OpenCV's FLANN k-d tree finds the two nearest target points in float32 (coordinates about
+    the target's centroid). Its distances err by less than ``err`` (a millionth of the
+    coordinates' scale), so its nearest point is the true one whenever the second is more than
+    ``2 err`` farther; distances are then recomputed in float64 as cKDTree computes them. The few
+    points with a closer second (one or two in a thousand) are asked of ``tree``. The results
+    equal ``tree.query``'s, ties between equidistant points aside. Measured on the domino's fan
+    (1,200 points, most a few centimetres off a 600-point cloud): 0.75 ms a query against
+    scipy's 1.2 ms; on points already close to the cloud scipy is as fast, and is used there.
 
     Attributes
     ----------
@@ -125,8 +116,8 @@ class _Target:
         The target points, float64.
     """
 
-    def __init__(self, points: np.ndarray):
-        self.data = np.asarray(points, float)
+    def __init__(self, tree: cKDTree):
+        self.tree, self.data = tree, tree.data
         self.centre = self.data.mean(axis=0)
         self._p32 = np.ascontiguousarray(self.data - self.centre, np.float32)  # FLANN keeps a view
         self._scale = float(np.abs(self._p32).max())
@@ -136,39 +127,15 @@ class _Target:
         """(distances (M,), indices (M,)) of the nearest target point of each of ``p`` (M, 3)."""
         q = p - self.centre
         idx, d2 = self._index.knnSearch(q.astype(np.float32), 2, params=dict(checks=-1))
-        nn = idx[:, 0].astype(np.intp)
+        nn = idx[:, 0].astype(int)
         dist = np.sqrt(((p - self.data.take(nn, axis=0)) ** 2).sum(axis=1))  # cKDTree's order
         # float32 coordinates and sums err by under 1e-6 of the scale; 4e-6 leaves a margin
         err = 4e-6 * max(self._scale, float(np.abs(q).max()))
         f = np.sqrt(d2)
         unsure = np.flatnonzero(f[:, 1] - f[:, 0] <= 2 * err)
         if len(unsure):
-            dd = ((p[unsure, None, :] - self.data[None]) ** 2).sum(axis=2)   # (U, N)
-            nn[unsure] = j = dd.argmin(axis=1)
-            dist[unsure] = np.sqrt(dd[np.arange(len(unsure)), j])
+            dist[unsure], nn[unsure] = self.tree.query(p[unsure])
         return dist, nn
-
-
-def _halving(tree, src, R, t, iterations, trim, tolerance, every):
-    """The coarse stage: :func:`_iterate` on all K hypotheses, dropping the worse half of those
-    still running every ``every`` iterations (at least 3 run on, and always hypothesis 0).
-    Returns R, t and the trimmed rms (K,) of each hypothesis when it stopped."""
-    k = len(R)
-    R, t, rms = R.copy(), t.copy(), np.full(k, np.inf)
-    alive = np.arange(k)
-    done = 0
-    while done < iterations:
-        # in steps of `every` while there are more than 3 to drop from, then in one go
-        step = min(every, iterations - done) if every and len(alive) > 3 else iterations - done
-        Ra, ta, ra, _, converged = _iterate(tree, src, R[alive], t[alive], step, trim, tolerance)
-        R[alive], t[alive], rms[alive] = Ra, ta, ra
-        done += step
-        if converged:
-            break
-        keep = max(3, (len(alive) + 1) // 2)
-        if done < iterations and keep < len(alive):
-            alive = np.union1d(alive[np.argsort(ra, kind="stable")[:keep]], [0])
-    return R, t, rms
 
 
 def _iterate(tree, src, R, t, iterations, trim, tolerance):
@@ -224,7 +191,7 @@ def _iterate_one(tree, src, R, t, iterations, trim, tolerance):
 def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
         n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 300,
         coarse_iterations: int = 8, max_points: int = 1000, max_iterations: int = 20,
-        tolerance: float = 1e-6, halving_every: int | None = 2, rng=0) -> ICPResult:
+        tolerance: float = 1e-6, rng=0) -> ICPResult:
     """Align ``source`` (demonstration foreground points) onto ``target`` (live ones).
 
     Hypothesis ``k`` starts from ``X_init`` composed with a yaw of ``2 pi k / n_yaw`` about
@@ -251,12 +218,6 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
         subsampled to ``2 * max_points``.
     tolerance : float
         Stop when the trimmed RMS changes by less than this, metres.
-    halving_every : int or None
-        Successive halving in the coarse stage: every this many iterations the worse half of the
-        hypotheses stops (keeping at least 3, and hypothesis 0). None runs all of them for all
-        ``coarse_iterations``. Measured on the domino's 12-yaw fan, the thesis's five objects
-        and 49 random scenes of them: the same winners as without halving, in three fifths of
-        the queries.
     rng : int or numpy.random.Generator
         Seed for the subsamples.
 
@@ -280,7 +241,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     def subsample(p, n):
         return p if len(p) <= n else p[rng.choice(len(p), n, replace=False)]
 
-    tree = _Target(subsample(target, 2 * max_points))
+    tree = cKDTree(subsample(target, 2 * max_points))
     c_s = source.mean(axis=0)
     if X_init is None:
         X_init = np.eye(4)
@@ -291,8 +252,9 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     R0 = X_init[:3, :3] @ Rk                                      # (K, 3, 3)
     t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
 
-    R, t, coarse_rms = _halving(tree, subsample(source, coarse_points), R0, t0,
-                                coarse_iterations, trim, tolerance, halving_every)
+    R, t, coarse_rms, _, _ = _iterate(_Target(tree) if n_yaw > 1 else tree,
+                                      subsample(source, coarse_points), R0, t0,
+                                      coarse_iterations, trim, tolerance)
     best = int(np.argmin(coarse_rms))
     R, t, rms, its, converged = _iterate(tree, subsample(source, max_points), R[best:best + 1],
                                          t[best:best + 1], max_iterations, trim, tolerance)

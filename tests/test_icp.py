@@ -49,18 +49,6 @@ def test_single_start_falls_into_a_local_minimum(moved):
     assert rotation_error(fan.X[:3, :3], X_true[:3, :3]) < 1.0
 
 
-def test_halving_keeps_the_winner_and_the_initial_start(moved):
-    src, tgt, X_true = moved
-    halved, full = icp(src, tgt, n_yaw=12), icp(src, tgt, n_yaw=12, halving_every=None)
-    assert halved.hypothesis == full.hypothesis
-    assert rotation_error(halved.X[:3, :3], X_true[:3, :3]) < 1.0
-    # the starts still running at the end have their final residual, the others the one they
-    # were dropped at; hypothesis 0 (the initial transform) always runs to the end
-    assert halved.residuals[0] == full.residuals[0]
-    assert halved.residuals[halved.hypothesis] == halved.residuals.min()
-    assert np.count_nonzero(halved.residuals != full.residuals) >= 6
-
-
 def test_given_initial_transform(moved):
     src, tgt, X_true = moved
     X0 = X_true.copy()
@@ -91,9 +79,9 @@ def test_axis_angle_matrix():
     assert np.allclose(R @ [1, 0, 0], [0, 1, 0])
 
 
-def test_icp_queries_find_the_same_neighbours_as_scipy(rng):
-    # the float32 FLANN search, with its float64 check and brute-force fallback, answers exactly
-    # as cKDTree, near and far, with duplicated target points (exact ties) among them
+def test_fan_queries_find_the_same_neighbours_as_scipy(rng):
+    # the float32 FLANN search with its float64 check answers exactly as cKDTree, near and far,
+    # with duplicated target points (exact ties) among them
     from scipy.spatial import cKDTree
 
     from litebot.icp import _Target
@@ -105,6 +93,6 @@ def test_icp_queries_find_the_same_neighbours_as_scipy(rng):
         for spread in (0.001, 0.03, 0.3):
             p = tgt[rng.integers(0, 600, 1200)] + rng.normal(0, spread * scale, (1200, 3))
             d_ref, i_ref = tree.query(p)
-            d, i = _Target(tgt).query(p)
+            d, i = _Target(tree).query(p)
             np.testing.assert_array_equal(d, d_ref)
             np.testing.assert_array_equal(tgt[i], tgt[i_ref])
