@@ -8,7 +8,9 @@ markdown table, with the total of every stage after the render, then per object 
 after each stage and the errors of the estimated motion (translation of the object's origin;
 rotation raw and symmetry-aware), and a last line with the median and worst object's total per
 size against issue 4's target (30 ms at 512, 60 ms at 1024). Two untimed warm-up rounds
-precede the repeats; the machine is shared, so read medians of several runs.
+precede the repeats; the machine is shared and its speed drifts, so the last line also gives
+:func:`litebot.evaluate.speed_probe_ms` before and after (a fixed workload: compare runs only
+when their probes agree), and medians of several runs are worth more than one.
 
     .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 15] [--warmup 2]
 """
@@ -25,6 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
+from litebot.evaluate import speed_probe_ms  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
 #: Issue 4's budget for every stage after the render, ms, per image size.
@@ -81,6 +84,7 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args(argv)
+    probe = [speed_probe_ms()]
     summary = []
     for size in args.sizes:
         rows = run(size, args.repeats, EstimateConfig(), args.warmup)
@@ -91,7 +95,9 @@ def main(argv=None) -> None:
             f" (target {target:.0f}: {'met' if max(totals) <= target else 'not met'})")
         summary.append(f"{np.median(totals):.1f} ms median, {max(totals):.1f} ms worst object "
                        f"at {size}{verdict}")
-    print("\ntotal after render: " + "; ".join(summary))
+    probe.append(speed_probe_ms())
+    print("\ntotal after render: " + "; ".join(summary)
+          + f" (machine speed probe {probe[0]:.1f} ms before, {probe[1]:.1f} ms after)")
 
 
 if __name__ == "__main__":

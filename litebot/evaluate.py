@@ -407,7 +407,43 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def machine_info(jobs: int, backend: str, simulator: str = "process") -> dict:
+def speed_probe_ms(repeats: int = 9) -> float:
+    """Median time of a fixed workload on this machine, milliseconds.
+
+    The work that dominates an estimate, on fixed inputs that do not depend on litebot's code:
+    ORB (500 features, FAST threshold 1, as the default preset) on one 384 x 384 blurred noise
+    image, and 30 k-d tree queries of 300 points in a cloud of 600. Shared machines drift in
+    speed: on this project's 2-core VM the same sweep's alignment median has varied by 1.7
+    times within an hour. Two sweeps' times compare only when their probes agree, so every
+    sweep records the probe before and after its trials.
+
+    Examples
+    --------
+    >>> 0.0 < speed_probe_ms(repeats=1) < 10_000
+    True
+    """
+    import cv2
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur(rng.integers(0, 256, (384, 384), dtype=np.uint8), (5, 5), 1.5)
+    cloud, query = rng.normal(0, 0.02, (600, 3)), rng.normal(0, 0.02, (300, 3))
+    orb = cv2.ORB_create(nfeatures=500, fastThreshold=1)
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        orb.detectAndCompute(image, None)
+        tree = cKDTree(cloud)
+        for _ in range(30):
+            tree.query(query)
+        times.append(time.perf_counter() - t0)
+    return float(1000 * np.median(times))
+
+
+def machine_info(jobs: int, backend: str, simulator: str = "process",
+                 speed_probe_ms: Sequence[float] = ()) -> dict:
+    """``results.json``'s ``machine``: platform, versions, how the sweep ran, and the
+    :func:`speed_probe_ms` figures measured before and after its trials."""
     import joblib
 
     from .sim import api_version
@@ -415,7 +451,8 @@ def machine_info(jobs: int, backend: str, simulator: str = "process") -> dict:
             "processor": platform.processor() or platform.machine(), "cpu_count": os.cpu_count(),
             "numpy": np.__version__, "joblib": joblib.__version__,
             "pybullet_api": api_version(),
-            "jobs": jobs, "backend": backend, "simulator": simulator}
+            "jobs": jobs, "backend": backend, "simulator": simulator,
+            "speed_probe_ms": [round(float(x), 2) for x in speed_probe_ms]}
 
 
 def _dask_client(scheduler: Optional[str]):
@@ -551,6 +588,7 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     client, context = _parallel_context(backend, jobs, scheduler)
     todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
     demos = str(demos)
+    probe = [speed_probe_ms()]
     try:
         if todo:
             poses = demo_poses if demo_poses is not None else demo_object_poses(simulator=simulator)
@@ -559,8 +597,9 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     finally:
         if client is not None:
             client.close()
+    probe.append(speed_probe_ms())
     results = assemble(suite.name, runs, trials, done,
-                       {**machine_info(jobs, backend, simulator), "table": table}, perturbation)
+                       {**machine_info(jobs, backend, simulator, probe), "table": table}, perturbation)
     write_outputs(results, out)
     return results
 

@@ -101,6 +101,8 @@ def test_results_shape_and_files(real_sweep):
     assert "| default: ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
     assert "simulator's process" in table
     assert on_disk["machine"]["table"] == "wood"  # the corpus's: data/demos has the wood table
+    before, after = on_disk["machine"]["speed_probe_ms"]  # the machine's speed around the trials
+    assert 0 < before < 10_000 and 0 < after < 10_000
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
 
 
