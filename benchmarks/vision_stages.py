@@ -8,9 +8,13 @@ markdown table, with the total of every stage after the render, then per object 
 after each stage and the errors of the estimated motion (translation of the object's origin;
 rotation raw and symmetry-aware), and a last line with the median and worst object's total per
 size against issue 4's target (30 ms at 512, 60 ms at 1024). Two untimed warm-up rounds
-precede the repeats; the machine is shared and its speed drifts, so the last line also gives
-:func:`litebot.evaluate.speed_probe_ms` before and after (a fixed workload: compare runs only
-when their probes agree), and medians of several runs are worth more than one.
+precede the repeats.
+
+The machine is shared and its speed drifts (up to twice over tens of minutes), so the run is
+framed by :func:`litebot.evaluate.speed_probe_ms`, the brute-force matching that issue 4 timed
+at 114 ms when it set its targets. The last lines give the probe before and after, the ratio of
+their mean to 114 ms, and the totals divided by that ratio: what the run would have measured at
+the speed the targets were set at. Both verdicts are printed; the measured one is the figure.
 
     .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 15] [--warmup 2]
 """
@@ -27,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
-from litebot.evaluate import speed_probe_ms  # noqa: E402
+from litebot.evaluate import REFERENCE_PROBE_MS, speed_probe_ms  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
 #: Issue 4's budget for every stage after the render, ms, per image size.
@@ -85,19 +89,27 @@ def main(argv=None) -> None:
     ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args(argv)
     probe = [speed_probe_ms()]
+    worst = {}
     summary = []
     for size in args.sizes:
         rows = run(size, args.repeats, EstimateConfig(), args.warmup)
         print_tables(size, rows)
         totals = [1000 * med["total"] for _, med, _, _ in rows.values()]
-        target = TARGET_MS.get(size)
-        verdict = "" if target is None else (
-            f" (target {target:.0f}: {'met' if max(totals) <= target else 'not met'})")
+        worst[size] = max(totals)
         summary.append(f"{np.median(totals):.1f} ms median, {max(totals):.1f} ms worst object "
-                       f"at {size}{verdict}")
+                       f"at {size}{_verdict(size, max(totals))}")
     probe.append(speed_probe_ms())
-    print("\ntotal after render: " + "; ".join(summary)
-          + f" (machine speed probe {probe[0]:.1f} ms before, {probe[1]:.1f} ms after)")
+    ratio = float(np.mean(probe)) / REFERENCE_PROBE_MS
+    print("\ntotal after render: " + "; ".join(summary))
+    print(f"machine speed probe: {probe[0]:.0f} ms before, {probe[1]:.0f} ms after, against "
+          f"{REFERENCE_PROBE_MS:.0f} ms when the targets were set: {ratio:.2f} times as slow")
+    print("worst object at that speed (measured / ratio): " + "; ".join(
+        f"{w / ratio:.1f} ms at {size}{_verdict(size, w / ratio)}" for size, w in worst.items()))
+
+
+def _verdict(size: int, worst_ms: float) -> str:
+    target = TARGET_MS.get(size)
+    return "" if target is None else f" (target {target:.0f}: {'met' if worst_ms <= target else 'not met'})"
 
 
 if __name__ == "__main__":

@@ -407,35 +407,37 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def speed_probe_ms(repeats: int = 9) -> float:
-    """Median time of a fixed workload on this machine, milliseconds.
+#: Issue 4's measurement of brute-force matching on this project's 2-core machine, when its
+#: speed targets were set: two sets of 4,800 ORB descriptors, Hamming norm with cross-check, in
+#: 114 ms (and 5 ms at 1,000, 281 ms at 7,400 a side). :func:`speed_probe_ms` times the same.
+REFERENCE_PROBE_MS = 114.0
 
-    The work that dominates an estimate, on fixed inputs that do not depend on litebot's code:
-    ORB (500 features, FAST threshold 1, as the default preset) on one 384 x 384 blurred noise
-    image, and 30 k-d tree queries of 300 points in a cloud of 600. Shared machines drift in
-    speed: on this project's 2-core VM the same sweep's alignment median has varied by 1.7
-    times within an hour. Two sweeps' times compare only when their probes agree, so every
-    sweep records the probe before and after its trials.
+
+def speed_probe_ms(repeats: int = 3) -> float:
+    """Median time of a fixed workload on this machine, milliseconds: OpenCV's cross-checked
+    brute-force Hamming matching of two fixed sets of 4,800 random 32-byte descriptors.
+
+    Shared machines drift in speed: on this project's 2-core VM one sweep's alignment median
+    varied by 1.7 times within an hour, and the probe with it. The workload is the one issue 4
+    measured when it set the speed targets (:data:`REFERENCE_PROBE_MS`, 114 ms; brute force
+    costs the same on random as on ORB descriptors), so ``probe / REFERENCE_PROBE_MS`` says how
+    much slower than then the machine runs now, and two runs' times compare only when their
+    probes agree. Every sweep records it before and after its trials.
 
     Examples
     --------
-    >>> 0.0 < speed_probe_ms(repeats=1) < 10_000
+    >>> 0.0 < speed_probe_ms(repeats=1) < 60_000
     True
     """
     import cv2
-    from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(0)
-    image = cv2.GaussianBlur(rng.integers(0, 256, (384, 384), dtype=np.uint8), (5, 5), 1.5)
-    cloud, query = rng.normal(0, 0.02, (600, 3)), rng.normal(0, 0.02, (300, 3))
-    orb = cv2.ORB_create(nfeatures=500, fastThreshold=1)
+    a, b = (rng.integers(0, 256, (4800, 32), dtype=np.uint8) for _ in range(2))
+    matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
     times = []
     for _ in range(max(1, repeats)):
         t0 = time.perf_counter()
-        orb.detectAndCompute(image, None)
-        tree = cKDTree(cloud)
-        for _ in range(30):
-            tree.query(query)
+        matcher.match(a, b)
         times.append(time.perf_counter() - t0)
     return float(1000 * np.median(times))
 
