@@ -443,7 +443,7 @@ def speed_probe_ms(repeats: int = 3) -> float:
 
 
 def machine_info(jobs: int, backend: str, simulator: str = "process",
-                 speed_probe_ms: Sequence[float] = ()) -> dict:
+                 probe_ms: Sequence[float] = ()) -> dict:
     """``results.json``'s ``machine``: platform, versions, how the sweep ran, and the
     :func:`speed_probe_ms` figures measured before and after its trials."""
     import joblib
@@ -454,7 +454,7 @@ def machine_info(jobs: int, backend: str, simulator: str = "process",
             "numpy": np.__version__, "joblib": joblib.__version__,
             "pybullet_api": api_version(),
             "jobs": jobs, "backend": backend, "simulator": simulator,
-            "speed_probe_ms": [round(float(x), 2) for x in speed_probe_ms]}
+            "speed_probe_ms": [round(float(x), 2) for x in probe_ms]}
 
 
 def _dask_client(scheduler: Optional[str]):

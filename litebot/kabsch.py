@@ -10,7 +10,7 @@ move"), never NaN.
 from __future__ import annotations
 
 import itertools
-
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -321,7 +321,7 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     rng = np.random.default_rng(rng)
     idx = np.flatnonzero(valid)
     n = len(idx)
-    if n * (n - 1) * (n - 2) // 6 <= iterations:
+    if math.comb(n, 3) <= iterations:
         # no more distinct triples than draws: try each once (fewer hypotheses, none missed)
         samples = idx[np.array(list(itertools.combinations(range(n), 3)))]
     else:
