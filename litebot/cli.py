@@ -8,6 +8,10 @@ captures the wrist view and writes ``out/wrist_rgb.png`` and ``out/wrist_depth.p
 simulator's ground truth, and writes ``out/<trial id>/``: ``report.json``, the match drawing of
 every alignment iteration, the error curve and a GIF of the run seen over the shoulder.
 
+``litebot suite`` draws a fresh suite around the demonstrations' scenes, deterministic per seed,
+keeping only trials that pass the feasibility check (:func:`litebot.scenes.generate_suite`,
+:mod:`litebot.sim.feasibility`).
+
 ``litebot eval`` runs a whole suite for one or more presets and methods, in parallel, and writes
 ``results.json``, Table 4.2's ``table.md``/``table.csv`` and Figure 4.6's ``success.png``
 (:mod:`litebot.evaluate`).
@@ -158,6 +162,30 @@ def cmd_run(args) -> int:
     return 0 if outcome.success else 1
 
 
+def cmd_suite(args) -> int:
+    from .demo import load_corpus
+    from .scenes import generate_suite
+    from .sim.feasibility import Checker, start_poses
+
+    corpus = load_corpus(args.demos)
+    check = None if args.unchecked else Checker(start_poses(corpus), renderer=args.renderer)
+    t0 = time.perf_counter()
+    suite = generate_suite(args.seed, args.trials, tasks=args.tasks or None,
+                           distractors=args.distractors, clutter=args.clutter, check=check,
+                           demo_scenes=args.demo_scenes, jobs=args.jobs, progress=True)
+    path = suite.save(args.out)
+    meta = suite.meta
+    tasks = meta["generator"]["tasks"]
+    print(f"litebot suite: {len(suite)} trials of {', '.join(tasks)} (seed {args.seed}) in "
+          f"{time.perf_counter() - t0:.0f} s, {sum(meta['draws'])} draws"
+          + (" (unchecked)" if args.unchecked else ", each passing the feasibility check"))
+    if meta["rejected"]:
+        print("  rejected: " + "; ".join(f"{n} {why}" for why, n in sorted(meta["rejected"].items())))
+    print(f"  with distractors: {sum(bool(t.distractors) for t in suite)}, with clutter: "
+          f"{sum(bool(t.clutter) for t in suite)}; wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="litebot", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -181,6 +209,23 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--simulator", default="process", choices=["process", "inline"],
                      help="the simulated world in its own process (default) or in LiteBot's")
     run.set_defaults(func=cmd_run)
+    suite = sub.add_parser("suite", help="draw a fresh suite of feasible trials from a seed")
+    suite.add_argument("--seed", type=int, required=True, help="the seed: the same seed, the same suite")
+    suite.add_argument("--trials", type=int, required=True, help="how many trials, spread over the tasks")
+    suite.add_argument("--tasks", nargs="+", help="tasks to draw (default: every task with a "
+                       "demonstration scene and a task check)")
+    suite.add_argument("--distractors", type=float, default=1 / 3,
+                       help="share of trials with one or two distractors (default 1/3)")
+    suite.add_argument("--clutter", type=float, default=0.0,
+                       help="share of trials with a clutter object no demonstration knows (default 0)")
+    suite.add_argument("--demos", default="data/demos", help="folder of demonstrations (start poses)")
+    suite.add_argument("--demo-scenes", help="suite of the demonstrations' scenes (default "
+                       "data/suites/demos.json)")
+    suite.add_argument("--renderer", default="auto", choices=["auto", "egl", "tiny"])
+    suite.add_argument("--jobs", type=int, default=1, help="trials checked in parallel")
+    suite.add_argument("--unchecked", action="store_true", help="skip the feasibility check")
+    suite.add_argument("--out", required=True, help="suite JSON file to write")
+    suite.set_defaults(func=cmd_suite)
     from .evaluate import add_eval_parser  # the sweep's options live beside the sweep
     add_eval_parser(sub)
     return parser

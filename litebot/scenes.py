@@ -6,10 +6,13 @@ A trial is JSON such as::
      "objects": [{"name": "mug", "position": [0.5, 0.0, 0.45], "euler": [0, 0, -0.5236]}],
      "distractors": [{"name": "lego", "position": [0.62, 0.1, 0.45], "euler": [0, 0, 0]}]}
 
-and a suite is ``{"name": ..., "trials": [...]}``. Positions are metres in the world frame; Euler
+and a suite is ``{"name": ..., "trials": [...]}``. A trial may also hold ``"clutter"``: objects that
+no demonstration knows (:data:`CLUTTER_NAMES`: the duck, the teddy, a small cube or sphere, or one
+of pybullet_data's thousand random shapes as ``random-042``), which LiteBot must ignore. Positions are metres in the world frame; Euler
 angles are xyz in radians, as ``pybullet.getQuaternionFromEuler`` takes them. Objects are dropped
 from that pose and settle on the table; for the domino line the pose is its first domino's.
-This module only reads and checks the files: ``litebot.sim.World.from_trial`` builds them.
+This module only reads, checks and draws the files: ``litebot.sim.World.from_trial`` builds them,
+and :func:`generate_suite` draws fresh ones around the demonstrations' scenes.
 """
 
 from __future__ import annotations
@@ -18,10 +21,24 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Tuple
+from typing import Dict, Tuple
+
+import numpy as np
 
 OBJECT_NAMES = ("lego", "mug", "ball", "jenga", "domino")
 TASK_NAMES = OBJECT_NAMES  # each task is named after the object it manipulates
+#: Objects with no demonstration, for clutter: pybullet_data's duck, teddy, 5 cm cube and 6 cm
+#: sphere (the ball's mesh untinted), and ``random-000`` .. ``random-999`` for its random shapes.
+CLUTTER_NAMES = ("duck", "teddy", "cube", "sphere")
+RANDOM_SHAPES = 1000
+
+
+def is_clutter(name: str) -> bool:
+    """Whether ``name`` is a clutter object (:data:`CLUTTER_NAMES` or ``random-NNN``)."""
+    if name in CLUTTER_NAMES:
+        return True
+    head, _, number = str(name).partition("-")
+    return head == "random" and len(number) == 3 and number.isdigit()
 
 
 class SceneError(ValueError):
@@ -59,6 +76,7 @@ class Trial:
     objects: Tuple[ObjectSpec, ...]
     distractors: Tuple[ObjectSpec, ...] = ()
     notes: str = ""
+    clutter: Tuple[ObjectSpec, ...] = ()
 
     @property
     def target(self) -> ObjectSpec:
@@ -68,6 +86,8 @@ class Trial:
     def to_json(self) -> dict:
         out = {"id": self.id, "task": self.task, "objects": [o.to_json() for o in self.objects],
                "distractors": [o.to_json() for o in self.distractors]}
+        if self.clutter:
+            out["clutter"] = [o.to_json() for o in self.clutter]
         if self.notes:
             out["notes"] = self.notes
         return out
@@ -79,6 +99,7 @@ class Suite:
 
     name: str
     trials: Tuple[Trial, ...] = field(default_factory=tuple)
+    meta: dict = field(default_factory=dict, compare=False)
 
     def __getitem__(self, trial_id: str) -> Trial:
         for trial in self.trials:
@@ -91,6 +112,24 @@ class Suite:
 
     def __iter__(self):
         return iter(self.trials)
+
+    def to_json(self) -> dict:
+        """The suite's JSON (``{"name", "meta" (when any), "trials"}``), as :func:`parse_suite` reads it."""
+        out = {"name": self.name}
+        if self.meta:
+            out["meta"] = self.meta
+        out["trials"] = [t.to_json() for t in self.trials]
+        return out
+
+    def save(self, path) -> Path:
+        """Write the suite as JSON, one trial a line."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data = self.to_json()
+        head = "".join(f"\n {json.dumps(k)}: {json.dumps(v)}," for k, v in data.items() if k != "trials")
+        lines = ",\n  ".join(json.dumps(t) for t in data["trials"])
+        path.write_text("{" + head + '\n "trials": [\n  ' + lines + "\n ]\n}\n")
+        return path
 
 
 def _vector(value, where: str, field_name: str, default=None):
@@ -108,15 +147,19 @@ def _vector(value, where: str, field_name: str, default=None):
     return tuple(out)
 
 
-def _object(data, where: str) -> ObjectSpec:
+def _object(data, where: str, clutter: bool = False) -> ObjectSpec:
     if not isinstance(data, dict):
         raise SceneError(f"{where}: each object must be a JSON object, got {data!r}")
     unknown = set(data) - {"name", "position", "euler"}
     if unknown:
         raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}; an object has name, position, euler")
     name = data.get("name")
-    if name not in OBJECT_NAMES:
-        raise SceneError(f"{where}: field 'name' is {name!r}; known objects are {list(OBJECT_NAMES)}")
+    if clutter and not is_clutter(name):
+        raise SceneError(f"{where}: field 'name' is {name!r}; clutter is one of {list(CLUTTER_NAMES)} "
+                         f"or random-000 .. random-{RANDOM_SHAPES - 1}")
+    if not clutter and name not in OBJECT_NAMES:
+        raise SceneError(f"{where}: field 'name' is {name!r}; known objects are {list(OBJECT_NAMES)} "
+                         "(objects without a demonstration go in 'clutter')")
     position = _vector(data.get("position"), where, "position")
     if not (-2.0 < position[0] < 2.0 and -2.0 < position[1] < 2.0 and 0.0 <= position[2] < 2.0):
         raise SceneError(f"{where}: field 'position' {list(position)} is far outside the workspace (metres)")
@@ -139,7 +182,7 @@ def parse_trial(data, index: int | None = None) -> Trial:
     if not isinstance(trial_id, str) or not trial_id:
         raise SceneError(f"{label}: field 'id' must be a non-empty string, got {trial_id!r}")
     where = f"trial {trial_id!r}"
-    unknown = set(data) - {"id", "task", "objects", "distractors", "notes"}
+    unknown = set(data) - {"id", "task", "objects", "distractors", "clutter", "notes"}
     if unknown:
         raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}")
     task = data.get("task")
@@ -148,17 +191,19 @@ def parse_trial(data, index: int | None = None) -> Trial:
     objects = data.get("objects")
     if not isinstance(objects, list) or not objects:
         raise SceneError(f"{where}: field 'objects' must be a non-empty list")
-    distractors = data.get("distractors", [])
-    if not isinstance(distractors, list):
-        raise SceneError(f"{where}: field 'distractors' must be a list")
+    distractors, clutter = data.get("distractors", []), data.get("clutter", [])
+    for key, value in (("distractors", distractors), ("clutter", clutter)):
+        if not isinstance(value, list):
+            raise SceneError(f"{where}: field {key!r} must be a list")
     objs = tuple(_object(o, f"{where}, objects[{i}]") for i, o in enumerate(objects))
     dists = tuple(_object(o, f"{where}, distractors[{i}]") for i, o in enumerate(distractors))
+    mess = tuple(_object(o, f"{where}, clutter[{i}]", clutter=True) for i, o in enumerate(clutter))
     if not any(o.name == task for o in objs):
         raise SceneError(f"{where}: field 'objects' has no {task!r}, the object its task needs")
     notes = data.get("notes", "")
     if not isinstance(notes, str):
         raise SceneError(f"{where}: field 'notes' must be a string")
-    return Trial(trial_id, task, objs, dists, notes)
+    return Trial(trial_id, task, objs, dists, notes, mess)
 
 
 def parse_suite(data) -> Suite:
@@ -177,7 +222,10 @@ def parse_suite(data) -> Suite:
         if trial.id in seen:
             raise SceneError(f"suite {name!r}: trial id {trial.id!r} appears twice; ids must be unique")
         seen.add(trial.id)
-    return Suite(name, parsed)
+    meta = data.get("meta", {})
+    if not isinstance(meta, dict):
+        raise SceneError(f"suite {name!r}: field 'meta' must be a JSON object")
+    return Suite(name, parsed, meta)
 
 
 def load_suite(path) -> Suite:
@@ -210,3 +258,302 @@ DEFAULT_TRIAL = parse_trial({
     "objects": [{"name": "mug", "position": [0.5, 0.0, 0.45], "euler": [0, 0, -0.5236]}],
     "distractors": [{"name": "lego", "position": [0.62, 0.1, 0.45], "euler": [0, 0, 0]}],
 })
+
+
+# -- fresh scenes ----------------------------------------------------------------------------
+
+#: The demonstrations' scenes, one trial per task (``data/suites/demos.json``).
+DEMO_SUITE = Path(__file__).resolve().parents[1] / "data" / "suites" / "demos.json"
+MOVE_M = 0.10  # the task object moves uniformly within a disc of this radius ...
+TURN_RAD = math.pi / 2  # ... and turns uniformly within +- this about z
+TIP_RAD = math.radians(30)  # the ball also tips up to this about a horizontal axis
+TIPPED = ("ball",)
+#: A distractor stands at least this far, and DISTRACTOR_RATIO times farther than the task
+#: object, from where its own demonstration had it: so the task meant is never in doubt.
+DISTRACTOR_OWN_M = 0.12
+DISTRACTOR_RATIO = 1.5
+#: Distractors and clutter stand this far from the task object and from each other (centre to
+#: centre, on the table; from the nearest domino of a line) and within RING_M of the task object,
+#: so that the start pose's wrist view holds them.
+APART_M = 0.10
+RING_M = 0.22
+TABLE_X, TABLE_Y = (0.30, 0.80), (-0.35, 0.35)  # where objects may stand, metres
+DISTRACTOR_NAMES = ("lego", "mug", "ball", "jenga")  # a ten-domino line is no distractor
+LINE_LENGTH_M = 0.36  # the domino line: ten dominoes 4 cm apart along its x from the first
+
+
+class GenerationError(SceneError):
+    """A suite the generator cannot draw: an unknown task, a share outside [0, 1], or trials
+    that keep failing the feasibility check."""
+
+
+@dataclass(frozen=True)
+class GeneratorSettings:
+    """How :func:`generate_suite` draws: its seed and shares (recorded in the suite it writes).
+
+    Attributes
+    ----------
+    seed : int
+    trials : int
+    tasks : tuple of str
+        Spread evenly: trial ``i`` is of ``tasks[i % len(tasks)]``.
+    distractors : float
+        Share of the trials with one or two distractors (known objects).
+    clutter : float
+        Share of the trials with one clutter object (:data:`CLUTTER_NAMES`, random shapes).
+    max_attempts : int
+        Draws per trial before :class:`GenerationError`.
+    """
+
+    seed: int
+    trials: int
+    tasks: Tuple[str, ...]
+    distractors: float = 1 / 3
+    clutter: float = 0.0
+    max_attempts: int = 100
+
+    def to_json(self) -> dict:
+        return {"seed": self.seed, "trials": self.trials, "tasks": list(self.tasks),
+                "distractors": self.distractors, "clutter": self.clutter,
+                "move_m": MOVE_M, "turn_deg": math.degrees(TURN_RAD), "tip_deg": math.degrees(TIP_RAD)}
+
+
+def _yaw_of(euler) -> float:
+    return float(euler[2])
+
+
+def _planar_gap(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def _line_gap(point, spec: ObjectSpec) -> float:
+    """Distance on the table from ``point`` to the domino line that starts at ``spec``."""
+    yaw = _yaw_of(spec.euler)
+    d = (math.cos(yaw), math.sin(yaw))
+    rel = (point[0] - spec.position[0], point[1] - spec.position[1])
+    s = min(max(rel[0] * d[0] + rel[1] * d[1], 0.0), LINE_LENGTH_M)
+    return math.hypot(rel[0] - s * d[0], rel[1] - s * d[1])
+
+
+def _gap(point, spec: ObjectSpec) -> float:
+    return _line_gap(point, spec) if spec.name == "domino" else _planar_gap(point, spec.position)
+
+
+def _tipped_euler(rng, yaw: float) -> tuple:
+    """Euler xyz of a turn by ``yaw`` about z followed by a tip of up to TIP_RAD about a
+    horizontal axis drawn uniformly."""
+    from .rotations import axis_angle_to_quat, quat_multiply, quat_to_euler_xyz
+    azimuth = rng.uniform(-math.pi, math.pi)
+    tip = axis_angle_to_quat([math.cos(azimuth), math.sin(azimuth), 0.0], rng.uniform(0.0, TIP_RAD))
+    turn = axis_angle_to_quat([0.0, 0.0, 1.0], yaw)
+    return tuple(float(a) for a in quat_to_euler_xyz(quat_multiply(tip, turn)))
+
+
+def _move_target(rng, demo: ObjectSpec):
+    r, phi = MOVE_M * math.sqrt(rng.uniform()), rng.uniform(-math.pi, math.pi)
+    turn = rng.uniform(-TURN_RAD, TURN_RAD)
+    position = (demo.position[0] + r * math.cos(phi), demo.position[1] + r * math.sin(phi), demo.position[2])
+    yaw = _yaw_of(demo.euler) + turn
+    euler = _tipped_euler(rng, yaw) if demo.name in TIPPED else (0.0, 0.0, yaw)
+    spec = ObjectSpec(demo.name, tuple(round(x, 4) for x in position), tuple(round(a, 4) for a in euler))
+    # what the notes and the distractor rule use: the move as written, after rounding
+    return spec, _planar_gap(spec.position, demo.position), turn
+
+
+def _on_table(point) -> bool:
+    return TABLE_X[0] <= point[0] <= TABLE_X[1] and TABLE_Y[0] <= point[1] <= TABLE_Y[1]
+
+
+def _place_near(rng, target: ObjectSpec, taken, ok, draws: int = 200):
+    """A point within RING_M of the target, APART_M from it and from ``taken``, for which
+    ``ok(point)`` holds; None after ``draws`` tries."""
+    for _ in range(draws):
+        r, phi = rng.uniform(APART_M, RING_M), rng.uniform(-math.pi, math.pi)
+        base = target.position
+        if target.name == "domino":  # anywhere along the line
+            yaw = _yaw_of(target.euler)
+            s = rng.uniform(0.0, LINE_LENGTH_M)
+            base = (base[0] + s * math.cos(yaw), base[1] + s * math.sin(yaw))
+        point = (base[0] + r * math.cos(phi), base[1] + r * math.sin(phi))
+        if (_on_table(point) and _gap(point, target) >= APART_M
+                and all(_planar_gap(point, q) >= APART_M for q in taken) and ok(point)):
+            return point
+    return None
+
+
+def _draw_trial(rng, trial_id: str, demo: Trial, demo_scenes: Dict[str, Trial],
+                n_distractors: int, n_clutter: int):
+    target, moved, turned = _move_target(rng, demo.target)
+    notes = [f"moved {100 * moved:.1f} cm and turned {math.degrees(turned):+.0f} deg about z from "
+             "the demonstration"]
+    if target.name in TIPPED:
+        notes[0] += f"; tipped {math.degrees(_tilt(target.euler)):.0f} deg"
+    taken, distractors, clutter = [], [], []
+    kinds = [k for k in DISTRACTOR_NAMES if k != target.name and k in demo_scenes]
+    for name in rng.permutation(kinds)[:n_distractors]:
+        name = str(name)
+        own = demo_scenes[name].target.position
+        far = max(DISTRACTOR_OWN_M, DISTRACTOR_RATIO * moved)
+        point = _place_near(rng, target, taken, lambda q: _planar_gap(q, own) >= far)
+        if point is None:
+            return None
+        taken.append(point)
+        distractors.append(ObjectSpec(name, (round(point[0], 4), round(point[1], 4), 0.45),
+                                      (0.0, 0.0, round(rng.uniform(-math.pi, math.pi), 4))))
+        notes.append(f"a {name} distractor {100 * _gap(point, target):.1f} cm away, "
+                     f"{100 * _planar_gap(point, own):.1f} cm from its demonstration's place")
+    for _ in range(n_clutter):
+        named = rng.uniform() < 0.5
+        name = (CLUTTER_NAMES[rng.integers(len(CLUTTER_NAMES))] if named
+                else f"random-{rng.integers(RANDOM_SHAPES):03d}")
+        point = _place_near(rng, target, taken, lambda q: True)
+        if point is None:
+            return None
+        taken.append(point)
+        clutter.append(ObjectSpec(name, (round(point[0], 4), round(point[1], 4), 0.46),
+                                  (0.0, 0.0, round(rng.uniform(-math.pi, math.pi), 4))))
+        notes.append(f"{name} clutter {100 * _gap(point, target):.1f} cm away")
+    return Trial(trial_id, demo.task, (target,), tuple(distractors), "; ".join(notes), tuple(clutter))
+
+
+def _tilt(euler) -> float:
+    """The angle between the object's z axis and the world's (radians) for Euler xyz angles."""
+    from .rotations import euler_xyz_to_quat, quat_rotate_vector
+    z = quat_rotate_vector(euler_xyz_to_quat(euler), [0.0, 0.0, 1.0])
+    return math.acos(max(-1.0, min(1.0, float(z[2]))))
+
+
+def _one_trial(settings: GeneratorSettings, index: int, demo_scenes: Dict[str, Trial],
+               extras: tuple, check):
+    """Draw trial ``index`` until ``check`` passes it; its draws depend on (seed, index) only."""
+    task = settings.tasks[index % len(settings.tasks)]
+    n_distractors, n_clutter = extras
+    reasons = []
+    for attempt in range(settings.max_attempts):
+        rng = np.random.default_rng([settings.seed, index, attempt])
+        n_d = int(rng.integers(1, 3)) if n_distractors else 0
+        trial = _draw_trial(rng, f"{task}-s{settings.seed}-{index:03d}", demo_scenes[task],
+                            demo_scenes, n_d, n_clutter)
+        if trial is None:
+            reasons.append("no room: for its distractors or clutter")
+            continue
+        verdict = check(trial) if check is not None else True
+        if verdict:
+            return trial, attempt + 1, reasons
+        reasons.append(getattr(verdict, "message", "failed the check"))
+    raise GenerationError(f"trial {index} ({task}): no draw of {settings.max_attempts} passed the "
+                          f"feasibility check; the last reasons: {reasons[-3:]}")
+
+
+def _demo_scenes(demo_scenes) -> Dict[str, Trial]:
+    if demo_scenes is None:
+        demo_scenes = load_suite(DEMO_SUITE)
+    elif isinstance(demo_scenes, (str, Path)):
+        demo_scenes = load_suite(demo_scenes)
+    scenes: Dict[str, Trial] = {}
+    for trial in demo_scenes:
+        scenes.setdefault(trial.task, trial)
+    return scenes
+
+
+def generator_settings(seed: int, trials: int, tasks=None, distractors: float = 1 / 3,
+                       clutter: float = 0.0, demo_scenes=None,
+                       max_attempts: int = 100) -> GeneratorSettings:
+    """Check a generator request; raise :class:`GenerationError` naming what is wrong."""
+    scenes = _demo_scenes(demo_scenes)
+    known = [t for t in scenes if t in TASK_NAMES]
+    tasks = tuple(known if not tasks else tasks)
+    unknown = [t for t in tasks if t not in known]
+    if unknown:
+        raise GenerationError(f"unknown task(s) {unknown}: tasks with a demonstration scene and a "
+                              f"task check are {known}")
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
+        raise GenerationError(f"trials must be a positive whole number, got {trials!r}")
+    for label, share in (("distractors", distractors), ("clutter", clutter)):
+        if not 0.0 <= share <= 1.0:
+            raise GenerationError(f"{label} is a share of the trials, within [0, 1]; got {share!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise GenerationError(f"seed must be a whole number >= 0, got {seed!r}")
+    return GeneratorSettings(seed, trials, tasks, float(distractors), float(clutter), max_attempts)
+
+
+def generate_suite(seed: int, trials: int, tasks=None, distractors: float = 1 / 3,
+                   clutter: float = 0.0, check=None, demo_scenes=None, jobs: int = 1,
+                   max_attempts: int = 100, progress: bool = False) -> "Suite":
+    """Draw a suite of fresh trials around the demonstrations' scenes, deterministic per seed.
+
+    For each trial, the task object is moved from its demonstration's scene uniformly within a
+    disc of :data:`MOVE_M` (10 cm) and turned uniformly within +-90 degrees about z; the ball is
+    also tipped up to 30 degrees (the thesis's one object turned about another axis, 4.2.1). For a
+    domino line the pose moved is its first domino's. In a share ``distractors`` of the trials one
+    or two other known objects stand near it (within 22 cm, at least 10 cm off), each at least
+    12 cm, and 1.5 times farther than the task object moved, from where its own demonstration had
+    it: so which task is meant is never in doubt (see ``data/README-eval.md``). In a share
+    ``clutter`` of the trials, one object with no demonstration stands near it.
+
+    Parameters
+    ----------
+    seed : int
+    trials : int
+        Spread evenly over ``tasks`` (trial ``i`` is of ``tasks[i % len(tasks)]``).
+    tasks : sequence of str, optional
+        Default: every task of ``demo_scenes`` that has a task check (:data:`TASK_NAMES`).
+    distractors, clutter : float
+        Shares of the trials, in [0, 1]; the trials that get them are drawn from the seed.
+    check : callable, optional
+        ``check(trial)`` is truthy when the trial is fit to evaluate on; a falsy answer's
+        ``message`` says why. Each trial is drawn again (from ``(seed, index, attempt)``) until
+        it passes. ``litebot.sim.feasibility.Checker`` builds the scene and solves it from ground
+        truth; ``litebot suite`` always uses it. None draws without checking.
+    demo_scenes : Suite or path, optional
+        The demonstrations' scenes (default :data:`DEMO_SUITE`).
+    jobs : int
+        Trials checked in parallel (joblib processes); the suite does not depend on it.
+    max_attempts : int
+        Draws per trial before giving up.
+    progress : bool
+        A progress bar (tqdm) over the trials.
+
+    Returns
+    -------
+    Suite
+        Named ``generated-s<seed>``; its ``meta`` holds the settings and how many draws each
+        trial took.
+
+    Raises
+    ------
+    GenerationError
+        For an unknown task, a share outside [0, 1], or a trial no draw of which passed.
+
+    Examples
+    --------
+    >>> a = generate_suite(seed=3, trials=5)
+    >>> [t.task for t in a]
+    ['lego', 'mug', 'ball', 'jenga', 'domino']
+    >>> a.trials == generate_suite(seed=3, trials=5).trials
+    True
+    """
+    settings = generator_settings(seed, trials, tasks, distractors, clutter, demo_scenes, max_attempts)
+    scenes = _demo_scenes(demo_scenes)
+    order = np.random.default_rng([seed, 1 << 20])
+    with_distractors = set(order.permutation(trials)[:round(distractors * trials)].tolist())
+    with_clutter = set(order.permutation(trials)[:round(clutter * trials)].tolist())
+    extras = [(i in with_distractors, int(i in with_clutter)) for i in range(trials)]
+    if jobs > 1:
+        from joblib import Parallel, delayed
+        out = Parallel(n_jobs=jobs, return_as="generator")(
+            delayed(_one_trial)(settings, i, scenes, extras[i], check) for i in range(trials))
+    else:
+        out = (_one_trial(settings, i, scenes, extras[i], check) for i in range(trials))
+    if progress:
+        from tqdm import tqdm
+        out = tqdm(out, total=trials, desc=f"litebot suite s{seed}", unit="trial")
+    done = list(out)
+    rejected: Dict[str, int] = {}
+    for _, _, reasons in done:
+        for why in reasons:
+            key = why.split(":")[0]
+            rejected[key] = rejected.get(key, 0) + 1
+    meta = {"generator": settings.to_json(), "checked": check is not None,
+            "draws": [n for _, n, _ in done], "rejected": rejected}
+    return Suite(f"generated-s{seed}", tuple(t for t, _, _ in done), meta)

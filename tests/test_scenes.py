@@ -68,3 +68,97 @@ def test_suite_checks(tmp_path):
         load_suite(tmp_path / "missing.json")
     with pytest.raises(SceneError, match="not valid JSON"):
         trial_from_json("{")
+
+
+# -- clutter and the scene generator -----------------------------------------------------------
+
+import math  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from litebot.scenes import (APART_M, DISTRACTOR_OWN_M, DISTRACTOR_RATIO, MOVE_M,  # noqa: E402
+                            GenerationError, generate_suite, is_clutter)
+
+
+def test_clutter_names_and_field():
+    assert is_clutter("duck") and is_clutter("random-042") and not is_clutter("random-42")
+    assert not is_clutter("mug")
+    data = dict(GOOD, clutter=[{"name": "random-007", "position": [0.4, 0.1, 0.46]}])
+    trial = parse_trial(data)
+    assert trial.clutter[0].name == "random-007" and parse_trial(trial.to_json()) == trial
+    with pytest.raises(SceneError, match="clutter is one of"):
+        parse_trial(dict(GOOD, clutter=[{"name": "lego", "position": [0.4, 0.1, 0.46]}]))
+    with pytest.raises(SceneError, match="go in 'clutter'"):
+        parse_trial(dict(GOOD, distractors=[{"name": "duck", "position": [0.4, 0.1, 0.46]}]))
+
+
+def test_generator_is_deterministic_and_spreads_tasks():
+    a = generate_suite(seed=11, trials=20, clutter=0.25)
+    b = generate_suite(seed=11, trials=20, clutter=0.25)
+    assert a.trials == b.trials
+    assert a.trials != generate_suite(seed=12, trials=20, clutter=0.25).trials
+    tasks = [t.task for t in a]
+    assert all(tasks.count(k) == 4 for k in ("lego", "mug", "ball", "jenga", "domino"))
+    assert sum(bool(t.distractors) for t in a) == round(20 / 3)
+    assert sum(bool(t.clutter) for t in a) == 5
+    assert len({t.id for t in a}) == 20
+
+
+def test_generator_draws_within_the_rules():
+    demos = {t.task: t.target for t in load_suite("data/suites/demos.json")}
+    suite = generate_suite(seed=5, trials=60, distractors=0.5, clutter=0.3)
+    for trial in suite:
+        demo, obj = demos[trial.task], trial.target
+        moved = math.dist(obj.position[:2], demo.position[:2])
+        assert moved <= MOVE_M + 1e-3
+        assert f"moved {100 * moved:.1f} cm" in trial.notes
+        turn = (obj.euler[2] - demo.euler[2] + math.pi) % (2 * math.pi) - math.pi
+        if trial.task != "ball":
+            assert obj.euler[:2] == (0.0, 0.0) and abs(turn) <= math.pi / 2 + 1e-3
+        for d in trial.distractors:
+            own = math.dist(d.position[:2], demos[d.name].position[:2])
+            assert own >= max(DISTRACTOR_OWN_M, DISTRACTOR_RATIO * moved) - 1e-3, trial.id
+            assert d.name not in (trial.task, "domino")
+        for d in trial.distractors + trial.clutter:
+            if trial.task != "domino":
+                assert math.dist(d.position[:2], obj.position[:2]) >= APART_M - 1e-3
+    tips = [np.degrees(np.arccos(np.cos(t.target.euler[0]) * np.cos(t.target.euler[1])))
+            for t in suite if t.task == "ball"]
+    assert max(tips) <= 30.0 + 1e-6 and max(tips) > 5.0
+
+
+def test_generator_rejects_until_the_check_passes():
+    calls = []
+
+    def check(trial):  # refuses every lego to the robot's left of the demonstration
+        calls.append(trial.id)
+        return trial.target.position[1] < 0.0
+
+    suite = generate_suite(seed=2, trials=6, tasks=["lego"], check=check)
+    assert all(t.target.position[1] < 0.0 for t in suite)
+    assert len(calls) == sum(suite.meta["draws"]) > 6
+    assert suite.trials == generate_suite(seed=2, trials=6, tasks=["lego"], check=check).trials
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(tasks=["teapot"]), "unknown task"),
+    (dict(distractors=1.5), "within \\[0, 1\\]"),
+    (dict(clutter=-0.1), "within \\[0, 1\\]"),
+    (dict(trials=0), "positive whole number"),
+])
+def test_generator_refuses_impossible_requests(kwargs, message):
+    args = dict(seed=1, trials=3)
+    args.update(kwargs)
+    with pytest.raises(GenerationError, match=message):
+        generate_suite(**args)
+
+
+def test_generator_gives_up_with_a_named_error():
+    with pytest.raises(GenerationError, match="no draw of 4 passed"):
+        generate_suite(seed=1, trials=1, check=lambda t: False, max_attempts=4)
+
+
+def test_suite_saves_and_loads(tmp_path):
+    suite = generate_suite(seed=4, trials=5, clutter=0.4)
+    again = load_suite(suite.save(tmp_path / "s.json"))
+    assert again.trials == suite.trials and again.meta == suite.meta

@@ -1,4 +1,5 @@
-"""The thesis's five objects as ``pybullet_data`` ships them, dropped onto the table.
+"""The thesis's five objects as ``pybullet_data`` ships them, dropped onto the table, and the
+clutter objects that no demonstration knows (:data:`litebot.scenes.CLUTTER_NAMES`).
 
 Meshes and colours are kept as shipped: they are the benchmark the thesis was measured on. Only
 the inertia is corrected: the shipped files give a 25 g domino an inertia of 1 kg m^2, which would
@@ -14,7 +15,7 @@ import numpy as np
 import pybullet as p
 
 from ..rotations import euler_xyz_to_quat
-from ..scenes import ObjectSpec
+from ..scenes import ObjectSpec, is_clutter
 
 BALL_TINT = [0.0, 1.0, 1.0, 1.0]  # the thesis's code tinted the checker ball cyan
 DOMINO_COUNT = 10
@@ -27,6 +28,25 @@ URDF = {
     "jenga": "jenga/jenga.urdf",
     "domino": "domino/domino.urdf",
 }
+CLUTTER_URDF = {
+    "duck": "duck_vhacd.urdf",
+    "teddy": "teddy_vhacd.urdf",
+    "cube": "cube_small.urdf",
+    "sphere": "sphere_small.urdf",
+}
+
+
+def urdf_path(name: str) -> str:
+    """The pybullet_data file of an object or clutter name (``random-042`` is
+    ``random_urdfs/042/042.urdf``)."""
+    if name in URDF:
+        return URDF[name]
+    if name in CLUTTER_URDF:
+        return CLUTTER_URDF[name]
+    if is_clutter(name):
+        number = name.split("-", 1)[1]
+        return f"random_urdfs/{number}/{number}.urdf"
+    raise KeyError(f"no object {name!r}; known are {sorted(URDF) + sorted(CLUTTER_URDF)} and random-NNN")
 
 
 @dataclass
@@ -35,7 +55,7 @@ class SceneObject:
 
     spec: ObjectSpec
     bodies: List[int]
-    role: str = "object"  # or "distractor"
+    role: str = "object"  # or "distractor", "clutter"
 
     @property
     def name(self) -> str:
@@ -67,7 +87,7 @@ def _fix_inertia(body: int, client: int) -> None:
 
 
 def _load(name: str, position, quat, client: int) -> int:
-    body = p.loadURDF(URDF[name], list(position), list(quat), physicsClientId=client)
+    body = p.loadURDF(urdf_path(name), list(position), list(quat), physicsClientId=client)
     if name == "ball":
         p.changeVisualShape(body, -1, rgbaColor=BALL_TINT, physicsClientId=client)
     _fix_inertia(body, client)

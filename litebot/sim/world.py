@@ -284,6 +284,8 @@ class World(Closeable):
                 world.add_object(spec)
             for spec in trial.distractors:
                 world.add_object(spec, role="distractor")
+            for spec in trial.clutter:
+                world.add_object(spec, role="clutter")
             world.trial = trial
             world.settle(settle_s)
             world.warm_up()
@@ -321,7 +323,7 @@ class World(Closeable):
         # where each task object rests: the pick checks measure the lift from here
         self.rest_heights = {name: float(self.object_pose(name)[2, 3]) for name in self.objects}
         self.settle_report = {
-            o.name if o.role == "object" else f"{o.name} (distractor)": {
+            o.name if o.role == "object" else f"{o.name} ({o.role})": {
                 "on_table": all(p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0][2]
                                 > TABLE_TOP_Z - 0.02 for b in o.bodies)}
             for o in self.all_objects()}
