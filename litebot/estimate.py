@@ -154,6 +154,12 @@ class EstimateConfig:
     hypothesis_rms_m : float
         A hypothesis replaces the chosen fit when it contradicts the captures less and its ICP
         RMS is at most this much worse, metres.
+    slide_m : tuple of float
+        Further hypotheses: the chosen fit slid along the live object's long axis on the table
+        by each of these offsets (metres, both ways), refined by ICP. Keypoints on identical
+        repeated parts (the dominoes, 4 cm apart) and ICP alike settle one period off; the
+        matches then propose only slid placements too, so the shifts are tried directly. An
+        empty tuple turns them off.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
     """
@@ -196,6 +202,7 @@ class EstimateConfig:
     free_space_share: float = 0.02
     hypotheses: int = 4
     hypothesis_rms_m: float = 0.001
+    slide_m: tuple = (0.04, 0.08, 0.12)
     seed: int = 0
 
     def __post_init__(self):
@@ -677,6 +684,23 @@ def _match_hypotheses(matches: Matches | None, fg_live, fg_demo, obs_live, obs_d
     return out
 
 
+def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
+    """``X`` slid on the table along the long axis of the live points ``dst`` by +- each offset
+    (metres): the placements of a repeated pattern one, two, three periods off."""
+    if not offsets or len(dst) < 10:
+        return []
+    xy = dst[:, :2] - dst[:, :2].mean(axis=0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    axis = np.r_[vecs[:, -1], 0.0]  # eigh sorts ascending: the last is the long axis
+    out = []
+    for d in offsets:
+        for sign in (1.0, -1.0):
+            shifted = X.copy()
+            shifted[:3, 3] += sign * d * axis
+            out.append(shifted)
+    return out
+
+
 def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
                   config: EstimateConfig, counts, residuals):
     """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
@@ -689,6 +713,7 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
     if share <= config.free_space_share:
         return chosen, decided
     hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config)
+    hyps += _slide_hypotheses(chosen.X, dst, config.slide_m)
     counts["hypotheses"] = len(hyps)
     best, best_share = chosen, share
     for X in hyps:

@@ -156,3 +156,25 @@ def scenes_1024():
 @pytest.mark.parametrize("name", list(CASES))
 def test_motion_within_5mm_and_3deg_at_1024(scenes_1024, name):
     assert_accurate(scenes_1024[name], name)
+
+
+def test_domino_line_slid_by_a_period_is_caught_by_the_slide_hypotheses():
+    """A line turned +25 deg and moved 5 cm (a scene of our own, in no suite): without the slide
+    hypotheses the loop settles a period off and pushes nothing; with them every domino falls."""
+    from dataclasses import replace
+
+    from litebot import LiteBot, load_corpus, preset
+    from litebot.sim import World
+
+    trial = parse_trial({"id": "domino-period", "task": "domino", "objects": [
+        {"name": "domino", "position": [0.545, 0.03, 0.455], "euler": [0.0, 0.0, 0.44]}]})
+    corpus = load_corpus("data/demos")
+    outcomes = {}
+    for slide in ((), EstimateConfig().slide_m):
+        config = preset("default")
+        config = config.replace(estimate=replace(config.estimate, slide_m=slide))
+        with World.from_trial(trial, image_size=512) as world:
+            LiteBot(corpus, config).run(world, demo="domino")
+            outcomes[slide] = world.check("domino")
+    assert not outcomes[()], outcomes[()].message
+    assert outcomes[EstimateConfig().slide_m], outcomes[EstimateConfig().slide_m].message
