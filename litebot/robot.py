@@ -64,6 +64,12 @@ class Robot(Protocol):
     """What LiteBot needs of an arm with a wrist RGB-D camera.
 
     Poses are 4x4 homogeneous matrices in the robot's world frame, metres.
+
+    A robot may also answer ``check_reach(X_WE, q_start=None) -> Reach`` (is the pose reachable,
+    asked without moving; ``litebot.sim.World`` does). It is optional, so not a member here (a
+    real arm's driver may lack it): the pipeline asks through :func:`check_reach`, which treats a
+    robot without it as "unknown, assume reachable". A refused ``move_to`` should raise a
+    :class:`MoveRefused`.
     """
 
     def capture(self) -> Observation:
@@ -81,3 +87,73 @@ class Robot(Protocol):
 
     def close_gripper(self) -> None:
         """Close the gripper with its grasping force."""
+
+
+class MoveRefused(RuntimeError):
+    """The robot refused a commanded pose and did not move (``litebot.sim.panda.UnreachableError``
+    is one). A driver of a real arm should raise a subclass of it, so the pipeline can tell a
+    refused move from a crash."""
+
+
+@dataclass(frozen=True)
+class Reach:
+    """Whether the arm can put its end effector at a pose, asked without moving it.
+
+    Attributes
+    ----------
+    reachable : bool
+        A joint solution lands within the robot's tolerances (the simulator's: 1 mm, 0.5 deg).
+    position_error_m : float
+        Residual of the best solution, metres (``inf`` when every solution leaves the joint
+        limits; ``nan`` when unknown).
+    angle_error_rad : float
+        Its orientation residual, radians (``inf`` / ``nan`` as above).
+    joints : ndarray or None
+        The robot's own solution (for the simulated Panda, shape (9,): 7 angles in radians, 2
+        finger openings in metres); pass it back as ``q_start`` to check the next pose of a path
+        from there. Opaque to the pipeline.
+    known : bool
+        False when the robot has no reachability query (:func:`check_reach`'s fallback): the
+        pose is then assumed reachable, and the move itself may still refuse it.
+    """
+
+    reachable: bool
+    position_error_m: float = 0.0
+    angle_error_rad: float = 0.0
+    joints: Optional[np.ndarray] = field(default=None, repr=False)
+    known: bool = True
+
+    def __bool__(self) -> bool:
+        return self.reachable
+
+    def describe(self) -> str:
+        """The residual as text, e.g. ``"best residual 148.9 mm, 1.96 deg"``."""
+        if not self.known:
+            return "reachability unknown (the robot has no check_reach)"
+        return (f"best residual {1000 * self.position_error_m:.1f} mm, "
+                f"{np.degrees(self.angle_error_rad):.2f} deg")
+
+
+#: What :func:`check_reach` answers for a robot without a reachability query.
+UNKNOWN_REACH = Reach(True, float("nan"), float("nan"), None, known=False)
+
+
+def check_reach(robot, X_WE: np.ndarray, q_start=None) -> Reach:
+    """Ask ``robot.check_reach(X_WE, q_start)`` whether the pose is reachable, without moving.
+
+    A robot without the method (a real arm's driver may have none) gets :data:`UNKNOWN_REACH`:
+    unknown, assumed reachable, so the pipeline runs as before and ``move_to`` remains the judge.
+
+    Parameters
+    ----------
+    robot : Robot
+    X_WE : ndarray of shape (4, 4)
+        Target end-effector pose in the robot's world frame, metres.
+    q_start : optional
+        ``joints`` of the previous pose's :class:`Reach`, to solve from there (a path's next
+        pose); None: from where the arm stands now.
+    """
+    query = getattr(robot, "check_reach", None)
+    if query is None:
+        return UNKNOWN_REACH
+    return query(np.asarray(X_WE, dtype=float), q_start=q_start)

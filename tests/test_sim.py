@@ -109,6 +109,27 @@ def test_unreachable_target_raises_with_residual(world):
     np.testing.assert_allclose(world.robot.joints(), before, atol=1e-6)  # nothing moved
 
 
+def test_reach_query_answers_without_moving_the_arm(world):
+    from litebot.robot import MoveRefused, Reach, check_reach
+
+    assert issubclass(UnreachableError, MoveRefused)
+    world.move_to(start_pose([0.5, 0.0], height=0.6), teleport=True)
+    before_q, before_X = world.robot.joints(), world.ee_pose()
+    over_table = start_pose([0.5, 0.1], height=0.55)
+    far = pose_to_matrix([0.9, 0.0, 0.45], euler_xyz_to_quat([np.pi, 0, 0]))  # down, table height
+    yes, no = world.check_reach(over_table), check_reach(world, far)
+    assert isinstance(yes, Reach) and yes and yes.known and yes.position_error_m < 1e-3
+    assert yes.joints.shape == (9,)
+    assert not no and no.position_error_m > 1e-3 and "mm" in no.describe()
+    # from the first answer's joints, as a path's next pose is checked
+    assert world.check_reach(start_pose([0.5, 0.12], height=0.55), q_start=yes.joints)
+    np.testing.assert_allclose(world.robot.joints(), before_q, atol=1e-9)  # nothing moved
+    np.testing.assert_allclose(world.ee_pose(), before_X, atol=1e-9)
+    # a robot without the query: unknown, assumed reachable
+    unknown = check_reach(object(), far)
+    assert unknown and not unknown.known
+
+
 def test_capture_contents(world):
     world.move_to(start_pose([0.55, 0.0], 0.65), teleport=True)
     obs = world.capture()

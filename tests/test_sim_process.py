@@ -77,6 +77,18 @@ def test_errors_cross_the_pipe_as_themselves(pair):
         remote.object_pose("teapot")
 
 
+def test_reach_query_crosses_the_pipe(pair):
+    remote, local = pair
+    X_before = remote.ee_pose()
+    far = start_pose([0.5, 0.0], height=0.45)
+    far[:3, 3] = [0.9, 0.0, 0.45]
+    for X in (start_pose([0.5, 0.1], height=0.55), far):
+        a, b = remote.check_reach(X), local.check_reach(X)
+        assert bool(a) == bool(b) and a.position_error_m == pytest.approx(b.position_error_m, abs=1e-6)
+    assert not remote.check_reach(far)
+    np.testing.assert_allclose(remote.ee_pose(), X_before, atol=1e-12)
+
+
 def test_task_check_runs_in_the_simulator(pair):
     remote, _ = pair
     outcome = remote.check("mug")

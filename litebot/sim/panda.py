@@ -21,6 +21,7 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+from ..robot import MoveRefused, Reach
 from ..rotations import matrix_to_pose, pose_to_matrix, quat_angle_between, quat_slerp
 
 ARM_JOINTS = tuple(range(7))
@@ -44,8 +45,8 @@ POS_TOL = 1e-3  # what "reached" means: 1 mm ...
 ANG_TOL = np.deg2rad(0.5)  # ... and half a degree
 
 
-class UnreachableError(RuntimeError):
-    """The arm cannot put its end effector at the asked pose.
+class UnreachableError(MoveRefused):
+    """The arm cannot put its end effector at the asked pose (a :class:`~litebot.robot.MoveRefused`).
 
     Attributes
     ----------
@@ -282,14 +283,37 @@ class Panda:
                                     physicsClientId=self.client)
 
     # -- motion ------------------------------------------------------------------------------
+    def reach(self, X_WE: np.ndarray, q_start=None, posture: bool = True) -> Reach:
+        """Whether ``X_WE`` is reachable within ``POS_TOL`` / ``ANG_TOL``, solved on the kinematic
+        twin: the arm does not move.
+
+        Parameters
+        ----------
+        X_WE : ndarray of shape (4, 4)
+            Target end-effector pose, metres.
+        q_start : ndarray of shape (9,), optional
+            Joints to solve from; the arm's current joints when None (what :meth:`move` does).
+        posture : bool
+            As :meth:`PandaKinematics.solve`.
+
+        Returns
+        -------
+        Reach
+            ``joints`` is the solution, shape (9,); the residuals are infinite when every
+            solution leaves the joint limits.
+        """
+        q, err_p, err_a = self.kin.solve(X_WE, self.joints() if q_start is None else q_start, posture)
+        ok = bool(np.isfinite(err_p) and err_p <= POS_TOL and err_a <= ANG_TOL)
+        return Reach(ok, float(err_p), float(err_a), q)
+
     def solve(self, X_WE: np.ndarray, q_start=None, posture=True) -> np.ndarray:
         """Joint vector for ``X_WE``; raises :class:`UnreachableError` beyond 1 mm / 0.5 deg."""
-        q, err_p, err_a = self.kin.solve(X_WE, self.joints() if q_start is None else q_start, posture)
-        if not np.isfinite(err_p):
+        r = self.reach(X_WE, q_start, posture)
+        if not np.isfinite(r.position_error_m):
             raise UnreachableError(X_WE, np.inf, np.inf, " (every solution leaves the joint limits)")
-        if err_p > POS_TOL or err_a > ANG_TOL:
-            raise UnreachableError(X_WE, err_p, err_a)
-        return q
+        if not r:
+            raise UnreachableError(X_WE, r.position_error_m, r.angle_error_rad)
+        return r.joints
 
     def teleport(self, X_WE: np.ndarray) -> None:
         """Put the end effector at ``X_WE`` at once, without physics (for tests and set-up)."""

@@ -139,6 +139,10 @@ class PerturbedRobot:
     def move_to(self, X_WE: np.ndarray, steps: Optional[int] = None) -> None:
         self.world.move_to(X_WE, steps=steps)
 
+    def check_reach(self, X_WE: np.ndarray, q_start=None):
+        """The world's reachability query (:meth:`World.check_reach`): the arm is the world's."""
+        return self.world.check_reach(X_WE, q_start=q_start)
+
     def open_gripper(self) -> None:
         self.world.open_gripper()
 

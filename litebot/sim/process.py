@@ -42,7 +42,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..robot import Observation
+from ..robot import Observation, Reach
 from ..scenes import DEFAULT_TRIAL, Trial
 from .world import Closeable
 
@@ -351,6 +351,12 @@ class WorldProcess(Closeable):
     def move_to(self, X_WE: np.ndarray, teleport: bool = False, steps: Optional[int] = None) -> None:
         """Move the end effector to ``X_WE``; raises ``UnreachableError`` as the world does."""
         self._call("move_to", np.asarray(X_WE, float), teleport=teleport, steps=steps)
+
+    def check_reach(self, X_WE: np.ndarray, q_start=None) -> Reach:
+        """Whether ``X_WE`` is reachable, asked of the simulator's kinematic twin
+        (:meth:`World.check_reach`); nothing moves."""
+        return self._call("check_reach", np.asarray(X_WE, float),
+                          q_start=None if q_start is None else np.asarray(q_start, float))
 
     def open_gripper(self) -> None:
         self._call("open_gripper")

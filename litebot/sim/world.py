@@ -22,7 +22,7 @@ import pybullet as p
 import pybullet_data
 
 from ..camera import CameraModel, depth_buffer_to_metres, look_at, matrix_to_gl, view_matrix_from_pose
-from ..robot import Observation
+from ..robot import Observation, Reach
 from ..rotations import euler_xyz_to_quat, pose_to_matrix
 from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
 from . import objects as _objects
@@ -361,6 +361,25 @@ class World(Closeable):
             self.robot.teleport(X_WE)
         else:
             self.robot.move(X_WE, steps=steps)
+
+    def check_reach(self, X_WE: np.ndarray, q_start=None) -> Reach:
+        """Whether the end effector can reach ``X_WE`` (within 1 mm and 0.5 degrees), asked of
+        the arm's kinematic twin: nothing in this world moves.
+
+        Parameters
+        ----------
+        X_WE : ndarray of shape (4, 4)
+            Target end-effector pose, metres.
+        q_start : ndarray of shape (9,), optional
+            ``joints`` of a previous :class:`~litebot.robot.Reach`, to check the next pose of a
+            path from there; None: from the arm's current joints, as :meth:`move_to` solves.
+
+        Returns
+        -------
+        Reach
+            Reachable or not, the best residual (metres, radians) and the joint solution.
+        """
+        return self.robot.reach(np.asarray(X_WE, dtype=float), q_start)
 
     def open_gripper(self) -> None:
         self.robot.set_gripper(False)
