@@ -30,6 +30,11 @@ Neither loop runs forever. When a capture yields no estimate (nothing in view, n
 the thesis's arm moved randomly until it found some), the arm returns to the start pose and
 tries a short, fixed pattern of poses (higher, and shifted along +-x, +-y), then raises
 :class:`AlignmentFailed` listing what it tried.
+
+Every step and search pose is put to the robot's reachability query
+(:func:`litebot.robot.check_reach`) before it is commanded: one it refuses is never sent to the
+arm, and is handled as a refused move (a step is halved, a search pose skipped). A robot without
+the query is commanded as before, and its :class:`~litebot.robot.MoveRefused` does the same.
 """
 
 from __future__ import annotations
@@ -44,7 +49,7 @@ import numpy as np
 from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
 from .foreground import Foreground
 from .lifting import lift_matches
-from .robot import Observation, Robot
+from .robot import MoveRefused, Observation, Robot, check_reach
 from .rotations import matrix_to_quat, pose_to_matrix, quat_slerp
 
 LOOPS = ("closed", "thesis")
@@ -360,18 +365,28 @@ def _align_move(robot: Robot, X_here: np.ndarray, X: np.ndarray, config: "AlignC
     seconds["move"] = time.perf_counter() - t0
 
 
+def _refusal(robot, X: np.ndarray) -> str:
+    """Why the robot's reachability query refuses ``X`` (asked without moving), or "" when it
+    is reachable or the robot cannot tell (:func:`litebot.robot.check_reach`)."""
+    reach = check_reach(robot, X)
+    return "" if reach else f"unreachable: end-effector pose at {_pos(X)} m, {reach.describe()}"
+
+
 def _move_or_halve(robot, X_here, X_next, config, seconds, tries: int = 3):
-    """Move to ``X_next``; if the arm refuses (out of reach along the way), try half the step,
-    up to ``tries`` times. Returns the pose moved to and, if all were refused, why."""
+    """Move to ``X_next``; if the arm would refuse it (its reachability query says so, and then
+    it is not commanded) or refuses it (out of reach along the way), try half the step, up to
+    ``tries`` times. Returns the pose moved to and, if all were refused, why."""
     why = ""
     for _ in range(tries):
-        try:
-            _align_move(robot, X_here, X_next, config, seconds)
-            return X_next, ""
-        except RuntimeError as e:  # e.g. UnreachableError: the arm did not move
-            why = f"{type(e).__name__}: {e}"
-            X_next = clipped_step(X_here, X_next, 0.5 * np.linalg.norm(X_next[:3, 3] - X_here[:3, 3]),
-                                  0.5 * _angle_deg(X_here, X_next))
+        why = _refusal(robot, X_next)
+        if not why:
+            try:
+                _align_move(robot, X_here, X_next, config, seconds)
+                return X_next, ""
+            except MoveRefused as e:  # e.g. UnreachableError: the arm did not move
+                why = f"{type(e).__name__}: {e}"
+        X_next = clipped_step(X_here, X_next, 0.5 * np.linalg.norm(X_next[:3, 3] - X_here[:3, 3]),
+                              0.5 * _angle_deg(X_here, X_next))
     return X_here, why
 
 
@@ -399,9 +414,13 @@ def _search(robot, obs_demo, X_start, est_config, features, config, first_why, t
         poses.append(X)
     for X in poses:
         seconds = OrderedDict()
+        why = _refusal(robot, X)
+        if why:  # out of reach: not commanded; say so and go on
+            tried.append((_pos(X), why))
+            continue
         try:
             _move(robot, X, config.move_steps, seconds)
-        except RuntimeError as e:  # out of reach: say so and go on
+        except MoveRefused as e:  # refused all the same: say so and go on
             tried.append((_pos(X), f"{type(e).__name__}: {e}"))
             continue
         live = _capture(robot, seconds)
@@ -425,7 +444,9 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
     Parameters
     ----------
     robot : Robot
-        Only ``capture``, ``ee_pose`` and ``move_to`` are called.
+        Only ``capture``, ``ee_pose``, ``move_to`` and, when it has one, the reachability query
+        ``check_reach`` are called: each step and search pose is checked before it is
+        commanded, and one the query refuses is treated as a refused move (halved, or skipped).
     demo : Demonstration
         Its ``context`` (captured at ``context.X_WE``) is the image to align to.
     config : AlignConfig

@@ -10,7 +10,10 @@
    run the alignment loop (:func:`litebot.align.align`, Algorithm 2 lines 2-10).
 3. *Transfer* the demonstration's keyframes by the accumulated offset (:mod:`litebot.transfer`,
    3.5; Algorithm 2 line 11).
-4. *Execute* them through the robot protocol (Algorithm 2 lines 12-14).
+4. *Check* every transferred keyframe with the robot's reachability query
+   (:func:`check_keyframes`), each from the last one's joints, before any is executed: the first
+   one refused ends the run with status ``"unreachable"`` and nothing of the trajectory moves.
+5. *Execute* them through the robot protocol (Algorithm 2 lines 12-14).
 
 Everything crosses the :class:`litebot.robot.Robot` protocol; nothing here reads ground truth.
 Failures a user can cause are reported in the :class:`RunResult` (``status``, ``message``) rather
@@ -33,13 +36,13 @@ import numpy as np
 from .align import AlignConfig, AlignmentFailed, AlignResult, align
 from .demo import Corpus, keyframes_to_poses
 from .estimate import THESIS, EstimateConfig, prepare_demo
-from .robot import Observation, Robot
+from .robot import MoveRefused, Observation, Robot, check_reach
 from .transfer import METHODS as TRANSFER_METHODS
 from .transfer import transfer
 
 RETRIEVAL_METHODS = ("classical", "dino", "fixed")
 LOOK_HEIGHT = 0.7  # metres: end-effector height of the default look pose
-STATUSES = ("executed", "align_failed", "execute_failed")
+STATUSES = ("executed", "align_failed", "unreachable", "execute_failed")
 
 
 class ConfigError(ValueError):
@@ -201,12 +204,59 @@ class Execution:
 
 
 @dataclass(frozen=True)
+class ReachCheck:
+    """The transferred keyframes put to the robot's reachability query before any is executed.
+
+    Falsy when one was refused: the first, its pose and residual, and :attr:`message` saying so.
+
+    Attributes
+    ----------
+    checked : int
+        Keyframes asked about (up to and including the refused one).
+    keyframe : int or None
+        Index of the first refused keyframe; None when all are reachable.
+    X_WE : ndarray of shape (4, 4) or None
+        Its pose, metres.
+    position_error_m, angle_error_rad : float
+        Its best residual, metres and radians (``nan`` when none was refused).
+    known : bool
+        The robot answered the query (False: it has none, every keyframe assumed reachable).
+    """
+
+    checked: int
+    keyframe: Optional[int] = None
+    X_WE: Optional[np.ndarray] = None
+    position_error_m: float = float("nan")
+    angle_error_rad: float = float("nan")
+    known: bool = True
+
+    def __bool__(self) -> bool:
+        return self.keyframe is None
+
+    @property
+    def message(self) -> str:
+        if self.keyframe is None:
+            return (f"all {self.checked} keyframes reachable" if self.known
+                    else "reachability unknown (the robot has no check_reach)")
+        where = np.round(self.X_WE[:3, 3], 3).tolist()
+        return (f"keyframe {self.keyframe} at {where} m is out of reach: best residual "
+                f"{1000 * self.position_error_m:.1f} mm, {np.degrees(self.angle_error_rad):.2f} deg; "
+                "nothing of the trajectory was executed. Move the object closer to the robot "
+                "base, or record a demonstration whose keyframes stay nearer")
+
+    def to_json(self) -> dict:
+        return _jsonable({"checked": self.checked, "keyframe": self.keyframe,
+                          "X_WE": self.X_WE, "position_error_m": self.position_error_m,
+                          "angle_error_rad": self.angle_error_rad, "known": self.known})
+
+
+@dataclass(frozen=True)
 class RunResult:
     """Everything one LiteBot run did (the pipeline's side only: no ground truth).
 
     Attributes
     ----------
-    status : {"executed", "align_failed", "execute_failed"}
+    status : {"executed", "align_failed", "unreachable", "execute_failed"}
     message : str
     demo : str or None
         The demonstration followed.
@@ -217,12 +267,15 @@ class RunResult:
     trajectory : ndarray of shape (K, 8) or None
         The transferred keyframes [x, y, z, qx, qy, qz, qw, g]. Convention: [x, y, z, w].
     execution : Execution or None
+        None when nothing was executed (``align_failed``, ``unreachable``).
     timings : dict of str -> float
         Seconds: look, retrieval, to_start, align, transfer, execute, total; ``align_seconds`` is
         from the live capture to aligned.
     config : Config
     look : Observation or None
         The look capture (for figures).
+    reach : ReachCheck or None
+        The keyframes' reachability check (None when the run stopped before it).
     """
 
     status: str
@@ -236,6 +289,7 @@ class RunResult:
     timings: dict
     config: Config
     look: Optional[Observation] = field(default=None, repr=False)
+    reach: Optional[ReachCheck] = None
 
     def __bool__(self) -> bool:
         return self.status == "executed"
@@ -251,6 +305,7 @@ class RunResult:
             "align": None if self.align is None else self.align.to_json(),
             "offset": self.offset, "trajectory": self.trajectory,
             "execution": None if self.execution is None else dataclasses.asdict(self.execution),
+            "reach": None if self.reach is None else self.reach.to_json(),
             "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
             "config": self.config.to_json()})
 
@@ -324,20 +379,73 @@ class LiteBot:
             self._features[name] = prepare_demo(self.demos[name].context, self.config.estimate)
         return self._features[name]
 
-    def choose(self, live: Optional[Observation], demo: Optional[str] = None):
-        """Rank the corpus against ``live`` (or take the fixed demonstration)."""
+    def choose(self, live: Optional[Observation], demo: Optional[str] = None,
+               task: Optional[str] = None):
+        """Rank the corpus against ``live`` (or take the fixed demonstration).
+
+        Parameters
+        ----------
+        live : Observation or None
+            The look capture; not needed when the choice is fixed (see :meth:`needs_look`).
+        demo : str, optional
+            Take this demonstration.
+        task : str, optional
+            Choose only among the demonstrations whose ``task`` is this: the one there is, or
+            the best ranked of several.
+
+        Raises
+        ------
+        ConfigError
+            An unknown demonstration or task (the message lists the corpus's), a ``demo`` of
+            another task than ``task``, or ``retrieval="fixed"`` without a demonstration.
+        """
         cfg = self.config
-        fixed = demo or (cfg.fixed_demo if cfg.retrieval == "fixed" else None)
+        candidates = self._of_task(task)
+        fixed = demo
+        if (fixed is None and cfg.retrieval == "fixed" and cfg.fixed_demo is not None
+                and (task is None or cfg.fixed_demo in [d.name for d in candidates])):
+            fixed = cfg.fixed_demo
         if fixed is not None:
             if fixed not in self.demos:
                 raise ConfigError(f"no demonstration named {fixed!r}; the corpus has {sorted(self.demos)}")
+            if task is not None and self.demos[fixed].task != task:
+                raise ConfigError(f"demonstration {fixed!r} shows task {self.demos[fixed].task!r}, "
+                                  f"not {task!r}; name one of {[d.name for d in candidates]}")
             return FixedRanking((fixed,), np.array([1.0]), {"total": 0.0},
                                 "named by the caller" if demo else "fixed by the config")
+        if task is not None and len(candidates) == 1:
+            return FixedRanking((candidates[0].name,), np.array([1.0]), {"total": 0.0},
+                                f"the corpus's only demonstration of task {task!r}")
         if cfg.retrieval == "fixed":
-            raise ConfigError("retrieval='fixed' needs Config.fixed_demo or run(robot, demo=NAME)")
+            raise ConfigError("retrieval='fixed' needs Config.fixed_demo, run(robot, demo=NAME), or "
+                              "a task with one demonstration")
         from .retrieval import retrieve
         kw = {"vit_weights": cfg.vit_weights} if cfg.retrieval == "dino" else {}
-        return retrieve(self.corpus, live, method=cfg.retrieval, **kw)
+        corpus = self.corpus
+        if task is not None:
+            corpus = (dataclasses.replace(corpus, demos=tuple(candidates))
+                      if dataclasses.is_dataclass(corpus) and hasattr(corpus, "demos") else candidates)
+        return retrieve(corpus, live, method=cfg.retrieval, **kw)
+
+    def _of_task(self, task: Optional[str]) -> list:
+        """The demonstrations of ``task`` (all when None); ConfigError naming the corpus's tasks
+        when it has none of it."""
+        if task is None:
+            return list(self.demos.values())
+        found = [d for d in self.demos.values() if d.task == task]
+        if not found:
+            raise ConfigError(f"no demonstration of task {task!r}; the corpus's tasks are "
+                              f"{sorted({d.task for d in self.demos.values()})}")
+        return found
+
+    def needs_look(self, demo: Optional[str] = None, task: Optional[str] = None) -> bool:
+        """Whether :meth:`run` takes a look capture to choose: not when the demonstration is
+        named, fixed by the config, or the only one of ``task``."""
+        if demo is not None:
+            return False
+        if self.config.retrieval == "fixed":
+            return False
+        return task is None or len(self._of_task(task)) > 1
 
     def look_pose(self) -> np.ndarray:
         """Where the look capture is taken: ``config.look_pose``, else above the middle of the
@@ -351,33 +459,45 @@ class LiteBot:
         X[2, 3] = max(X[2, 3], LOOK_HEIGHT)
         return X
 
-    def run(self, robot: Robot, demo: Optional[str] = None) -> RunResult:
-        """Do the task in front of the robot: choose, align, transfer, execute (Algorithm 2).
+    def run(self, robot: Robot, demo: Optional[str] = None, task: Optional[str] = None) -> RunResult:
+        """Do the task in front of the robot: choose, align, transfer, check, execute (Algorithm 2).
 
         Parameters
         ----------
         robot : Robot
+            Its reachability query ``check_reach`` is used when it has one
+            (:func:`litebot.robot.check_reach`); without it every keyframe is assumed reachable.
         demo : str, optional
             Follow this demonstration instead of retrieving one.
+        task : str, optional
+            Retrieve only among the demonstrations of this task (with one, take it without a
+            look capture, as ``demo`` does).
 
         Returns
         -------
         RunResult
             ``status`` "executed" when every keyframe was reached; "align_failed" when nothing
-            could be estimated (e.g. an empty table), "execute_failed" when the robot refused a
-            keyframe. Whether the task succeeded is for the caller (the simulator) to check.
+            could be estimated (e.g. an empty table); "unreachable" when the reachability query
+            refused a transferred keyframe (nothing of the trajectory executed: ``reach`` names
+            it); "execute_failed" when the robot refused a keyframe while executing. Whether the
+            task succeeded is for the caller (the simulator) to check.
+
+        Raises
+        ------
+        ConfigError
+            An unknown ``demo`` or ``task`` (see :meth:`choose`).
         """
         cfg = self.config
         t_run = time.perf_counter()
         timings = {}
         look = None
-        if demo is None and cfg.retrieval != "fixed":
+        if self.needs_look(demo, task):
             t0 = time.perf_counter()
             robot.move_to(self.look_pose())
             look = robot.capture()
             timings["look"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        ranking = self.choose(look, demo)
+        ranking = self.choose(look, demo, task)
         timings["retrieval"] = time.perf_counter() - t0
         chosen = self.demos[ranking.best]
         features = self.features(chosen.name)
@@ -400,19 +520,57 @@ class LiteBot:
         t0 = time.perf_counter()
         kf = transfer(chosen.keyframes, aligned.X_WE_demo, aligned.X_WE_final, cfg.transfer)
         timings["transfer"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        execution = execute(robot, kf, cfg.replay_steps)
-        timings["execute"] = time.perf_counter() - t0
-        timings["total"] = time.perf_counter() - t_run
         notes = [f"followed {chosen.name!r}"]
         if ranking.message:
             notes.append(ranking.message)
         notes.append(aligned.reason)
+        t0 = time.perf_counter()
+        reach = check_keyframes(robot, kf)
+        timings["reach"] = time.perf_counter() - t0
+        if not reach:
+            timings["total"] = time.perf_counter() - t_run
+            return RunResult("unreachable", "; ".join(notes + [reach.message]), align=aligned,
+                             offset=aligned.offset, trajectory=kf, execution=None,
+                             timings=timings, reach=reach, **base)
+        t0 = time.perf_counter()
+        execution = execute(robot, kf, cfg.replay_steps)
+        timings["execute"] = time.perf_counter() - t0
+        timings["total"] = time.perf_counter() - t_run
         if not execution.executed:
             notes.append(execution.error)
         status = "executed" if execution.executed else "execute_failed"
         return RunResult(status, "; ".join(notes), align=aligned, offset=aligned.offset,
-                         trajectory=kf, execution=execution, timings=timings, **base)
+                         trajectory=kf, execution=execution, timings=timings, reach=reach, **base)
+
+
+def check_keyframes(robot: Robot, keyframes: np.ndarray) -> ReachCheck:
+    """Put every keyframe to the robot's reachability query, in order, without moving it.
+
+    The first keyframe is solved from where the arm stands (aligned), each next one from the
+    joints the query found for the last, as :func:`execute` would reach them. A robot without the
+    query (:func:`litebot.robot.check_reach`) passes every keyframe, ``known`` False.
+
+    Parameters
+    ----------
+    robot : Robot
+    keyframes : ndarray of shape (K, 8)
+        [x, y, z, qx, qy, qz, qw, g]. Convention: quaternions are [x, y, z, w].
+
+    Returns
+    -------
+    ReachCheck
+        Falsy at the first keyframe refused, naming it, its pose and its residual.
+    """
+    poses, _ = keyframes_to_poses(keyframes)
+    q, known = None, True
+    for k, X in enumerate(poses):
+        reach = check_reach(robot, X, q_start=q)
+        known = known and reach.known
+        if not reach:
+            return ReachCheck(k + 1, k, np.asarray(X, dtype=float), reach.position_error_m,
+                              reach.angle_error_rad, known)
+        q = reach.joints
+    return ReachCheck(len(poses), known=known)
 
 
 def execute(robot: Robot, keyframes: np.ndarray, steps: int) -> Execution:
@@ -432,7 +590,7 @@ def execute(robot: Robot, keyframes: np.ndarray, steps: int) -> Execution:
     for k, (X, g) in enumerate(zip(poses, gripper)):
         try:
             robot.move_to(X, steps=steps)
-        except RuntimeError as e:  # UnreachableError from the simulator; a driver's own error
+        except MoveRefused as e:  # UnreachableError from the simulator; a driver's own refusal
             return Execution(False, f"keyframe {k}: {type(e).__name__}: {e}", errors, k)
         if k == 0 or g != gripper[k - 1]:
             robot.close_gripper() if g else robot.open_gripper()

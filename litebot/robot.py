@@ -124,7 +124,7 @@ class Reach:
     known: bool = True
 
     def __bool__(self) -> bool:
-        return self.reachable
+        return bool(self.reachable)
 
     def describe(self) -> str:
         """The residual as text, e.g. ``"best residual 148.9 mm, 1.96 deg"``."""

@@ -84,3 +84,37 @@ def test_empty_table_raises_after_the_bounded_search():
     tried = err.value.tried
     assert len(tried) == 1 + len(AlignConfig().search_offsets)
     assert "higher" in str(err.value) and "no foreground" in str(err.value)
+
+
+class _Arm:
+    """A fake arm: records moves; its reachability query refuses poses with x beyond ``x_max``."""
+
+    def __init__(self, x_max):
+        self.X, self.x_max, self.moves = np.eye(4), x_max, []
+
+    def ee_pose(self):
+        return self.X.copy()
+
+    def move_to(self, X_WE, steps=None):
+        assert X_WE[0, 3] <= self.x_max, "an unreachable step was commanded"
+        self.moves.append(X_WE[0, 3])
+        self.X = np.array(X_WE, dtype=float)
+
+    def check_reach(self, X_WE, q_start=None):
+        from litebot.robot import Reach
+        ok = X_WE[0, 3] <= self.x_max
+        return Reach(ok, 0.0 if ok else X_WE[0, 3] - self.x_max, 0.0)
+
+
+def test_a_step_the_reach_query_refuses_is_halved_not_commanded():
+    from litebot.align import _move_or_halve
+
+    X_here, X_next = np.eye(4), np.eye(4)
+    X_next[0, 3] = 0.4
+    arm = _Arm(x_max=0.15)  # 0.4 and 0.2 refused, 0.1 reachable
+    X, why = _move_or_halve(arm, X_here, X_next, AlignConfig(), {})
+    assert why == "" and X[0, 3] == pytest.approx(0.1) and arm.moves == [pytest.approx(0.1)]
+    arm = _Arm(x_max=0.01)  # every half refused: nothing commanded, and it says why
+    X, why = _move_or_halve(arm, X_here, X_next, AlignConfig(), {})
+    assert arm.moves == [] and np.array_equal(X, X_here)
+    assert why.startswith("unreachable: end-effector pose at [0.1, 0.0, 0.0] m") and "mm" in why

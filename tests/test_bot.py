@@ -100,3 +100,131 @@ def test_domino_line_of_table_4_1_topples(corpus):
     assert result.status == "executed", result.message
     assert result.demo == "domino" and result.align.converged, result.align.reason
     assert outcome.success, outcome.message
+
+
+# -- reachability before motion (issue 12, item 3), on fake robots ------------------------------
+
+class FakeArm:
+    """Records every command; ``refuse`` holds positions its reachability query refuses."""
+
+    def __init__(self, refuse=(), query=True):
+        self.X = np.eye(4)
+        self.moves, self.asked, self.gripper = [], [], []
+        self.refuse = [np.asarray(p, dtype=float) for p in refuse]
+        if not query:
+            self.check_reach = None  # a driver without the query
+
+    def capture(self):
+        raise AssertionError("no capture expected")
+
+    def ee_pose(self):
+        return self.X.copy()
+
+    def move_to(self, X_WE, steps=None):
+        self.moves.append(np.array(X_WE, dtype=float))
+        self.X = np.array(X_WE, dtype=float)
+
+    def open_gripper(self):
+        self.gripper.append("open")
+
+    def close_gripper(self):
+        self.gripper.append("close")
+
+    def check_reach(self, X_WE, q_start=None):
+        from litebot.robot import Reach
+        self.asked.append((np.array(X_WE), q_start))
+        bad = any(np.linalg.norm(X_WE[:3, 3] - p) < 1e-6 for p in self.refuse)
+        return Reach(not bad, 0.1489 if bad else 0.0, 0.0341 if bad else 0.0, joints=len(self.asked))
+
+
+def _aligned_in_place(monkeypatch):
+    """LiteBot's alignment replaced by one that stays where it starts (offset: identity)."""
+    import litebot.bot as bot_module
+    from litebot.align import AlignResult
+
+    def fake_align(robot, demo, *args, **kwargs):
+        X = np.asarray(demo.context.X_WE, dtype=float)
+        return AlignResult("closed", [], np.eye(4), X, X, True, "fake: aligned in place", 0.0)
+
+    monkeypatch.setattr(bot_module, "align", fake_align)
+    monkeypatch.setattr(bot_module, "prepare_demo", lambda *a, **k: None)
+
+
+def test_an_unreachable_keyframe_ends_the_run_before_anything_moves(corpus, monkeypatch):
+    from litebot.demo import keyframes_to_poses
+
+    _aligned_in_place(monkeypatch)
+    poses, _ = keyframes_to_poses(corpus["mug"].keyframes)
+    assert len(poses) >= 3
+    arm = FakeArm(refuse=[poses[3][:3, 3]])  # the lift, the last keyframe
+    result = LiteBot(corpus, preset("default")).run(arm, demo="mug")
+    assert result.status == "unreachable" and not result
+    assert "keyframe 3 at [0.5, 0.025, 0.63] m" in result.message
+    assert "148.9 mm, 1.95 deg" in result.message
+    assert result.reach.keyframe == 3 and result.reach.checked == 4 and result.execution is None
+    # only the move to the demonstration's start pose was commanded: no keyframe, no gripper
+    assert len(arm.moves) == 1 and arm.gripper == []
+    np.testing.assert_allclose(arm.moves[0], corpus["mug"].context.X_WE)
+    # each keyframe was checked from the joints the query found for the one before
+    assert [q for _, q in arm.asked] == [None, 1, 2, 3]
+    data = json.loads(json.dumps(result.to_json()))
+    assert data["status"] == "unreachable" and data["reach"]["keyframe"] == 3
+
+
+def test_reachable_keyframes_are_executed_and_a_robot_without_the_query_runs_as_before(corpus, monkeypatch):
+    _aligned_in_place(monkeypatch)
+    k = len(corpus["mug"].keyframes)
+    for arm in (FakeArm(), FakeArm(query=False)):
+        result = LiteBot(corpus, preset("default")).run(arm, demo="mug")
+        assert result.status == "executed", result.message
+        assert result.execution.keyframes_done == k and len(arm.moves) == 1 + k
+        assert result.reach and result.reach.known == (arm.check_reach is not None)
+
+
+def test_a_refused_move_while_executing_is_execute_failed(corpus, monkeypatch):
+    from litebot.robot import MoveRefused
+
+    class Refuses(FakeArm):
+        def move_to(self, X_WE, steps=None):
+            if steps is not None:  # the keyframes', not the start pose's
+                raise MoveRefused("the driver says no")
+            super().move_to(X_WE, steps)
+
+    _aligned_in_place(monkeypatch)
+    result = LiteBot(corpus, preset("default")).run(Refuses(query=False), demo="mug")
+    assert result.status == "execute_failed" and "keyframe 0: MoveRefused" in result.message
+
+
+def test_task_narrows_the_choice(corpus, monkeypatch):
+    import dataclasses
+
+    import litebot.retrieval
+
+    bot = LiteBot(corpus, preset("default"))
+    assert not bot.needs_look(task="mug") and bot.needs_look()
+    ranking = bot.choose(None, task="mug")  # the only mug demonstration: no look capture needed
+    assert ranking.best == "mug" and "only demonstration of task 'mug'" in ranking.message
+    with pytest.raises(ConfigError, match=r"no demonstration of task 'teapot'.*'mug'"):
+        bot.choose(None, task="teapot")
+    with pytest.raises(ConfigError, match="shows task 'lego'"):
+        bot.choose(None, demo="lego", task="mug")
+    # two demonstrations of one task: retrieval ranks those two only
+    two = dataclasses.replace(corpus, demos=tuple(corpus.demos) + (
+        dataclasses.replace(corpus["mug"], name="mug-again"),))
+    seen = {}
+
+    def fake_retrieve(sub, live, method, **kw):
+        seen["names"] = sorted(d.name for d in sub)
+        return "ranked"
+
+    monkeypatch.setattr(litebot.retrieval, "retrieve", fake_retrieve)
+    bot2 = LiteBot(two, preset("default"))
+    assert bot2.needs_look(task="mug")
+    assert bot2.choose("live", task="mug") == "ranked" and seen["names"] == ["mug", "mug-again"]
+
+
+def test_run_with_a_task_takes_no_look_capture(corpus, monkeypatch):
+    _aligned_in_place(monkeypatch)
+    arm = FakeArm()  # its capture raises
+    result = LiteBot(corpus, preset("default")).run(arm, task="lego")
+    assert result.status == "executed" and result.demo == "lego" and result.look is None
