@@ -400,7 +400,7 @@ class LiteBot:
             another task than ``task``, or ``retrieval="fixed"`` without a demonstration.
         """
         cfg = self.config
-        candidates = self._of_task(task)
+        candidates = self.demos_of(task)
         fixed = demo
         if (fixed is None and cfg.retrieval == "fixed" and cfg.fixed_demo is not None
                 and (task is None or cfg.fixed_demo in [d.name for d in candidates])):
@@ -427,7 +427,7 @@ class LiteBot:
                       if dataclasses.is_dataclass(corpus) and hasattr(corpus, "demos") else candidates)
         return retrieve(corpus, live, method=cfg.retrieval, **kw)
 
-    def _of_task(self, task: Optional[str]) -> list:
+    def demos_of(self, task: Optional[str]) -> list:
         """The demonstrations of ``task`` (all when None); ConfigError naming the corpus's tasks
         when it has none of it."""
         if task is None:
@@ -445,7 +445,7 @@ class LiteBot:
             return False
         if self.config.retrieval == "fixed":
             return False
-        return task is None or len(self._of_task(task)) > 1
+        return task is None or len(self.demos_of(task)) > 1
 
     def look_pose(self) -> np.ndarray:
         """Where the look capture is taken: ``config.look_pose``, else above the middle of the

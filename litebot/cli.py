@@ -104,12 +104,14 @@ def cmd_run(args) -> int:
         config = config.replace(image_size=args.size)
     if args.renderer:
         config = config.replace(renderer=args.renderer)
-    if config.retrieval == "fixed" and config.fixed_demo is None:
+    if config.retrieval == "fixed" and config.fixed_demo is None and not args.task:
         config = config.replace(fixed_demo=trial.task)  # the thesis's memory test (4.3)
     out = Path(args.out) / trial.id
     out.mkdir(parents=True, exist_ok=True)
     corpus = load_corpus(args.demos)
     bot = LiteBot(corpus, config)
+    if args.task:
+        bot.demos_of(args.task)  # an unknown task fails here, before the world is built
     t0 = time.perf_counter()
     world_kwargs = dict(renderer=config.renderer, image_size=config.image_size,
                         segmentation=config.needs_segmentation)
@@ -117,7 +119,7 @@ def cmd_run(args) -> int:
         t_scene = time.perf_counter() - t0
         recorder = FrameRecorder(world, lambda: world.shoulder_view((240, 180)), pieces=args.gif_pieces)
         recorder.snap()
-        result = bot.run(recorder)
+        result = bot.run(recorder, task=args.task)
         outcome = world.check(trial.task)
         recorder.snap()
     sim_peak = getattr(world, "simulator_peak_rss_mib", None)
@@ -174,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--trial-json", help="a trial as JSON (default: the default trial, mug-1)")
     run.add_argument("--preset", default="default", help="configuration preset (default, thesis)")
     run.add_argument("--demos", default="data/demos", help="folder of demonstrations")
+    run.add_argument("--task", help="choose only among the demonstrations of this task "
+                                    "(one: taken without a look capture)")
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--size", type=int, help="override the preset's wrist image size")
     run.add_argument("--renderer", choices=["auto", "egl", "tiny"], help="override the renderer")

@@ -73,7 +73,16 @@ FELL_OFF = "object fell off the table while settling"
 DEMO_SUITE = Path(__file__).resolve().parents[1] / "data" / "suites" / "demos.json"
 TRIAL_FIELDS = ("id", "task", "chosen_demo", "success", "translation_error_m", "rotation_error_deg",
                 "rotation_error_sym_deg", "matches", "iterations", "align_seconds", "total_seconds",
-                "failure")
+                "failure", "status", "converged", "chosen_task", "held_start", "held_end", "cause")
+#: Why a trial failed (:func:`failure_cause`), in order of precedence: the first that applies.
+CAUSES = ("crashed", "wrong_demo", "unreachable", "not_converged", "wrong_pose", "grasp_missed",
+          "dropped", "other")
+#: Beyond either, a converged alignment counts as converged to the wrong pose: 2 cm is about half
+#: the free play the open gripper (8 cm between the fingers) leaves around the 3-5 cm objects it
+#: grasps, and the domino push starts 5 cm behind the first domino; 15 degrees turns the fingers
+#: far enough off a block's faces to close on its corners. Below both, the estimate is unlikely to
+#: be what failed (Table 4.2's successful trials are within a few millimetres and degrees).
+WRONG_POSE_M, WRONG_POSE_DEG = 0.02, 15.0
 # fields that may differ between two identical sweeps: wall time and memory
 TIMING_FIELDS = ("align_seconds", "total_seconds")
 
@@ -241,7 +250,73 @@ def _read_result(result) -> dict:
     return {"chosen_demo": result.demo or "", "offset": result.offset, "matches": matches,
             "iterations": len(iterations),
             "align_seconds": float("nan") if align_s is None else float(align_s),
-            "failure": None if result else f"{result.status}: {result.message}"}
+            "failure": None if result else f"{result.status}: {result.message}",
+            "status": result.status,
+            "converged": None if result.align is None else bool(result.align.converged)}
+
+
+def failure_cause(record: dict) -> Optional[str]:
+    """Why a trial failed: one of :data:`CAUSES`, or None for a success (or an excluded trial).
+
+    Reads the record's ``success``, ``failure``, ``status``, ``task``, ``chosen_task``,
+    ``converged``, the pose errors and ``held_start`` / ``held_end``. The first cause that applies
+    wins, in the order of :data:`CAUSES`: a crash says nothing reliable about the rest; the wrong
+    demonstration makes every later figure meaningless; ``unreachable`` (status ``unreachable``:
+    a keyframe refused before anything moved, or ``execute_failed``: one refused on the way) is
+    what the robot itself reported; an alignment that failed or stopped unconverged
+    (``not_converged``) comes before a converged one whose pose error is beyond
+    :data:`WRONG_POSE_M` or :data:`WRONG_POSE_DEG` (``wrong_pose``). A pick task that got that
+    far failed at the grasp: ``grasp_missed`` when the object was not between the fingers as the
+    check's hold began, ``dropped`` when it was and the check failed all the same (let go during
+    the hold, or held but not lifted the 10 cm).
+    Anything else is ``other`` (e.g. a domino push on the right pose that left one standing).
+
+    So an ``unreachable`` count may hold runs whose wrong estimate pushed the keyframes out of
+    reach; the record's pose errors tell those apart.
+
+    Parameters
+    ----------
+    record : dict
+        One trial of results.json (:data:`TRIAL_FIELDS`).
+
+    Examples
+    --------
+    >>> failure_cause({"success": False, "status": "unreachable", "task": "mug", "chosen_task": "mug"})
+    'unreachable'
+    >>> failure_cause({"success": True}) is None
+    True
+    """
+    if record.get("success") or record.get("failure") == FELL_OFF:
+        return None
+    status = record.get("status")
+    if status == "crashed":
+        return "crashed"
+    chosen = record.get("chosen_task")
+    if chosen and chosen != record.get("task"):
+        return "wrong_demo"
+    if status in ("unreachable", "execute_failed"):
+        return "unreachable"
+    if status == "align_failed" or record.get("converged") is False:
+        return "not_converged"
+    d, theta = record.get("translation_error_m"), record.get("rotation_error_sym_deg")
+    if (_finite(d) and d > WRONG_POSE_M) or (_finite(theta) and theta > WRONG_POSE_DEG):
+        return "wrong_pose"
+    if record.get("held_start") is False:
+        return "grasp_missed"
+    if record.get("held_start"):
+        return "dropped"
+    return "other"
+
+
+def failure_breakdown(records: Sequence[dict]) -> Dict[str, int]:
+    """How many trials failed of each cause, ``{cause: count}`` over every :data:`CAUSES`
+    (zeros included, in that order); successes and excluded trials are not counted."""
+    counts = dict.fromkeys(CAUSES, 0)
+    for r in records:
+        cause = r.get("cause") or failure_cause(r)
+        if cause is not None:
+            counts[cause] += 1
+    return counts
 
 
 def _errors(offset, task: str, X_WO_demo, X_WO_live) -> dict:
@@ -319,26 +394,33 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
                     got = _read_result(result)
                 except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
                     got = {"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
-                           "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}"}
+                           "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}",
+                           "status": "crashed", "converged": None}
                     out["traceback"] = traceback.format_exc()
-                chosen_task = next((d.task for d in corpus if d.name == got["chosen_demo"]), trial.task)
+                chosen_task = next((d.task for d in corpus if d.name == got["chosen_demo"]), None)
                 offset = got["offset"] if got["offset"] is not None else np.eye(4)
-                record.update({k: got[k] for k in ("chosen_demo", "matches", "iterations", "align_seconds")})
-                record.update(_errors(offset, trial.task, demo_poses[chosen_task], X_WO_live))
+                record.update({k: got.get(k) for k in ("chosen_demo", "matches", "iterations",
+                                                        "align_seconds", "status", "converged")})
+                record["chosen_task"] = chosen_task
+                record.update(_errors(offset, trial.task, demo_poses[chosen_task or trial.task], X_WO_live))
                 if out["traceback"] is None:
                     outcome = world.check(trial.task)
                     record["success"] = bool(outcome)
+                    record["held_start"] = outcome.details.get("held_start")
+                    record["held_end"] = outcome.details.get("held")
                     record["failure"] = None if outcome else (outcome.message if not got["failure"]
                                                               else f"{got['failure']}; {outcome.message}")
                 else:
                     record["failure"] = got["failure"]
         except Exception as e:
             record["failure"] = f"{type(e).__name__}: {e}"
+            record["status"] = "crashed"
             out["traceback"] = traceback.format_exc()
         finally:
             if world is not None:
                 world.close()
     record["total_seconds"] = time.perf_counter() - t0
+    record["cause"] = failure_cause(record)
     sim_peak = getattr(world, "simulator_peak_rss_mib", None)
     out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline),
                simulator_peak_rss_mib=float("nan") if sim_peak is None else sim_peak)
@@ -364,6 +446,7 @@ def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES,
 def _summary(records: List[dict], extras: List[dict]) -> dict:
     counted = [r for r, x in zip(records, extras) if not x["excluded"]]
     successes = sum(r["success"] for r in counted)
+    failures = failure_breakdown(counted)
     per_task = {}
     for task in OBJECT_NAMES:
         rows = [r for r in counted if r["task"] == task]
@@ -376,6 +459,7 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
             "rotation_error_sym_deg": _mean([r["rotation_error_sym_deg"] for r in rows]),
             "matches": _mean([r["matches"] for r in rows]),
             "trials": len(rows),
+            "failures": failure_breakdown(rows),
         }
     align = [r["align_seconds"] for r in counted if _finite(r["align_seconds"])]
     return {
@@ -384,6 +468,8 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
         "trials": len(counted),
         "excluded": len(records) - len(counted),
         "crashed": sum(x["traceback"] is not None for x in extras),
+        "unreachable": failures["unreachable"],
+        "failures": failures,
         "per_task": per_task,
         "align_seconds_median": float(np.median(align)) if align else float("nan"),
         "align_seconds_mean": float(np.mean(align)) if align else float("nan"),
@@ -640,7 +726,11 @@ def assemble(suite_name: str, runs, trials, done: dict, machine: dict, perturbat
     for run in runs:
         recs = [done[f"{run.key}|{t.id}"] for t in trials if f"{run.key}|{t.id}" in done]
         config = make_config(run)
-        records = [{k: r["trial"][k] for k in TRIAL_FIELDS} for r in recs]
+        # .get: a partial.jsonl written before a field existed still assembles
+        records = [{k: r["trial"].get(k) for k in TRIAL_FIELDS} for r in recs]
+        for rec in records:
+            if rec["cause"] is None:
+                rec["cause"] = failure_cause(rec)
         out_runs.append({"preset": run.preset, "method": run.method or method_name(config.estimate),
                          "config": config_json(config), "trials": records,
                          "summary": _summary(records, recs)})
@@ -689,6 +779,8 @@ def caption(results: dict) -> str:
                      f"({format_value(100 * s['success_rate'], '.1f', '%')}), {memory} "
                      f"(run's own +{format_value(s['run_rss_increase_mib'], '.0f')} MiB), live capture to aligned "
                      f"median {format_value(s['align_seconds_median'], '.2f')} s"
+                     + (f", {s['unreachable']} unreachable (a keyframe out of the arm's reach)"
+                        if s.get("unreachable") else "")
                      + (f", {s['excluded']} excluded (fell off the table)" if s["excluded"] else ""))
     return (f"Suite {results['suite']!r}, litebot {results['litebot_version']}. " + "; ".join(parts)
             + ". Thesis 4.3: peak 6.58 GiB with the ViT, 874 MiB without it; 6.11 s mean from live "
@@ -707,7 +799,26 @@ def table_markdown(results: dict) -> str:
     lines = ["| | " + " | ".join(t.capitalize() for t in tasks) + " |",
              "|---|" + "---|" * len(tasks)]
     lines += ["| " + label + " | " + " | ".join(cell(c) for c in cells) + " |" for label, cells in rows]
-    return "\n".join(lines) + "\n\n" + caption(results) + "\n"
+    return ("\n".join(lines) + "\n\n" + caption(results) + "\n\n## Failures by cause\n\n"
+            + failures_markdown(results))
+
+
+def failures_markdown(results: dict) -> str:
+    """The failure breakdown by cause (:func:`failure_cause`): one row per run and task (and the
+    run's total), one column per cause of :data:`CAUSES`, counts of failed trials."""
+    tasks, _ = table_rows(results)
+    lines = ["| run | task | " + " | ".join(c.replace("_", " ") for c in CAUSES) + " |",
+             "|---|---|" + "---:|" * len(CAUSES)]
+    for run in results["runs"]:
+        s = run["summary"]
+        label = run_label(run, results["runs"])
+        rows = [(t, s["per_task"][t].get("failures")) for t in tasks if t in s["per_task"]]
+        rows.append(("all", s.get("failures")))
+        for task, counts in rows:
+            counts = counts or {}
+            lines.append(f"| {label} | {task} | " + " | ".join(str(counts.get(c, 0)) for c in CAUSES)
+                         + " |")
+    return "\n".join(lines) + "\n"
 
 
 def table_csv(results: dict) -> str:

@@ -29,3 +29,9 @@ def test_run_bad_arguments(capsys):
     assert main(["run", "--trial", "x"]) == 2
     assert "--suite" in capsys.readouterr().err
     assert main(["run", "--preset", "nope"]) == 2
+
+
+def test_run_with_an_unknown_task_names_the_corpus_tasks(tmp_path, capsys):
+    assert main(["run", "--task", "teapot", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "ConfigError" in err and "no demonstration of task 'teapot'" in err and "'mug'" in err

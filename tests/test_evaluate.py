@@ -262,3 +262,56 @@ def test_perturbed_robot_is_seeded_and_reports_the_nominal_pose():
     X = PerturbedRobot(world, knobs, "lego-1").X_CC
     assert np.linalg.norm(X[:3, 3]) == pytest.approx(0.003)
     assert np.degrees(np.arccos((np.trace(X[:3, :3]) - 1) / 2)) == pytest.approx(0.3)
+
+
+# -- the failure breakdown by cause (issue 12, item 3) ------------------------------------------
+
+def _record(**kw):
+    base = {"id": "t", "task": "lego", "chosen_task": "lego", "success": False, "failure": "x",
+            "status": "executed", "converged": True, "translation_error_m": 0.003,
+            "rotation_error_sym_deg": 2.0, "held_start": True, "held_end": False}
+    return {**base, **kw}
+
+
+CAUSE_RECORDS = {
+    "crashed": _record(status="crashed", chosen_task=None, converged=None),
+    "wrong_demo": _record(chosen_task="mug", status="unreachable"),  # the wrong demo comes first
+    "unreachable": _record(status="unreachable", converged=False),  # before not_converged
+    "not_converged": _record(converged=False, translation_error_m=0.2),  # before wrong_pose
+    "wrong_pose": _record(translation_error_m=0.05, held_start=False),  # before grasp_missed
+    "grasp_missed": _record(held_start=False),
+    "dropped": _record(held_start=True, held_end=False),
+    "other": _record(task="domino", chosen_task="domino", held_start=None, held_end=None),
+}
+
+
+def test_every_failure_cause_and_its_precedence():
+    for cause, record in CAUSE_RECORDS.items():
+        assert evaluate.failure_cause(record) == cause, cause
+    assert evaluate.failure_cause(_record(status="align_failed", converged=None)) == "not_converged"
+    assert evaluate.failure_cause(_record(status="execute_failed")) == "unreachable"
+    assert evaluate.failure_cause(_record(rotation_error_sym_deg=40.0)) == "wrong_pose"
+    assert evaluate.failure_cause(_record(success=True, failure=None)) is None
+    assert evaluate.failure_cause(_record(failure=evaluate.FELL_OFF, status=None)) is None
+    assert set(CAUSE_RECORDS) == set(evaluate.CAUSES)
+
+
+def test_summary_breaks_failures_down_by_cause():
+    records = [dict(r, cause=evaluate.failure_cause(r)) for r in CAUSE_RECORDS.values()]
+    records.append(_record(success=True, failure=None, cause=None))
+    records.append(_record(failure=evaluate.FELL_OFF, status=None, cause=None))
+    extras = [{"excluded": False, "traceback": "tb" if r["status"] == "crashed" else None,
+               "peak_rss_mib": 1.0, "rss_increase_mib": 0.0} for r in records]
+    extras[-1]["excluded"] = True
+    s = evaluate._summary([{**r, "matches": 0, "rotation_error_deg": 0.0, "align_seconds": 1.0}
+                           for r in records], extras)
+    assert s["failures"] == {c: 1 for c in evaluate.CAUSES} and s["unreachable"] == 1
+    assert s["per_task"]["lego"]["failures"]["dropped"] == 1
+    assert s["per_task"]["lego"]["failures"]["other"] == 0
+    assert s["per_task"]["domino"]["failures"] == {**dict.fromkeys(evaluate.CAUSES, 0), "other": 1}
+    results = {"suite": "s", "litebot_version": "0", "runs": [
+        {"preset": "default", "method": "orb+gms", "summary": {**s, "simulator_peak_rss_mib": None}}]}
+    table = evaluate.table_markdown(results)
+    assert "## Failures by cause" in table and "| grasp missed |" in table
+    assert "| default: ORB + GMS | all | 1 | 1 | 1 | 1 | 1 | 1 | 1 | 1 |" in table
+    assert "1 unreachable" in table

@@ -51,17 +51,25 @@ def _between_fingers(world: World, body: int) -> bool:
 
 
 def check_pick(world: World, name: str, hold_s: float = HOLD_S) -> TaskOutcome:
-    """The pick check: hold for ``hold_s`` seconds, then object >= 10 cm up and between fingers."""
+    """The pick check: hold for ``hold_s`` seconds, then object >= 10 cm up and between fingers.
+
+    ``details``: ``lift_m`` and ``held`` at the end of the hold; ``held_start`` and
+    ``lift_start_m`` when the hold began (whether the object was between the fingers at all).
+    """
     z0 = rest_height(world, name)
-    world.step(int(hold_s / world.time_step))
     body = world.objects[name].body
+    # read (not stepped) before the hold: tells a grasp that missed from an object dropped later
+    held_start = _between_fingers(world, body)
+    lift_start = float(world.object_pose(name)[2, 3]) - z0
+    world.step(int(hold_s / world.time_step))
     z = float(world.object_pose(name)[2, 3])
     held = _between_fingers(world, body)
     lifted = z - z0 >= LIFT_M
     ok = held and lifted
     msg = (f"{name} lifted {100 * (z - z0):.1f} cm and {'held' if held else 'not held'} "
            f"between the fingers after {hold_s:.0f} s")
-    return TaskOutcome(name, ok, msg, {"lift_m": z - z0, "held": held})
+    return TaskOutcome(name, ok, msg, {"lift_m": z - z0, "held": held, "held_start": held_start,
+                                       "lift_start_m": lift_start})
 
 
 def check_domino(world: World, wait_s: float = 3.0) -> TaskOutcome:

@@ -136,6 +136,12 @@ class FrameRecorder:
             self.robot.move_to(X, steps=None if steps is None else max(1, steps // n))
             self.snap()
 
+    def check_reach(self, X_WE, q_start=None):
+        """The wrapped robot's reachability query (unknown when it has none); nothing moves,
+        so nothing is grabbed."""
+        from ..robot import check_reach
+        return check_reach(self.robot, X_WE, q_start=q_start)
+
     def open_gripper(self):
         self.robot.open_gripper()
         self.snap()
