@@ -4,7 +4,9 @@ A sweep runs every trial of a suite (:mod:`litebot.scenes`) in a fresh simulated
 *run*: a preset of :mod:`litebot.bot`, optionally with one of the eight keypoint methods of
 Table 4.2 put into its :class:`~litebot.estimate.EstimateConfig`. For each trial it records
 
-- whether the task succeeded (:func:`litebot.sim.tasks.check`, ground truth);
+- whether the task succeeded (:func:`litebot.sim.tasks.check`, ground truth), and if not, why
+  (:func:`failure_cause`: one of :data:`CAUSES`, counted per run and task in the summary's
+  ``failures`` and ``table.md``'s breakdown; ``unreachable`` also on its own);
 - the pose error of the estimated offset (4.1.1, 4.2: ``d`` and ``theta``): the offset applied to
   the demonstration object's true pose, ``X_est = offset @ X_WO_demo``, against the live object's
   true pose ``X_WO_live``; with the symmetry-aware rotation error of :mod:`litebot.metrics`. The
@@ -77,11 +79,12 @@ TRIAL_FIELDS = ("id", "task", "chosen_demo", "success", "translation_error_m", "
 #: Why a trial failed (:func:`failure_cause`), in order of precedence: the first that applies.
 CAUSES = ("crashed", "wrong_demo", "unreachable", "not_converged", "wrong_pose", "grasp_missed",
           "dropped", "other")
-#: Beyond either, a converged alignment counts as converged to the wrong pose: 2 cm is about half
-#: the free play the open gripper (8 cm between the fingers) leaves around the 3-5 cm objects it
-#: grasps, and the domino push starts 5 cm behind the first domino; 15 degrees turns the fingers
-#: far enough off a block's faces to close on its corners. Below both, the estimate is unlikely to
-#: be what failed (Table 4.2's successful trials are within a few millimetres and degrees).
+#: Beyond either, a converged alignment counts as converged to the wrong pose. A judgement, not a
+#: measurement: 2 cm is about half the free play the open gripper (8 cm between the fingers)
+#: leaves around the 3-5 cm objects it grasps, and less than the 5 cm run-up of the scripted
+#: domino push (tasks.scripted_solution); 15 degrees (symmetry-aware) turns a finger's contact
+#: on a 5-8 cm block by ~1-2 cm, the same order. Below both, the estimate is unlikely to be what
+#: failed, and the grasp or the push is looked at instead.
 WRONG_POSE_M, WRONG_POSE_DEG = 0.02, 15.0
 # fields that may differ between two identical sweeps: wall time and memory
 TIMING_FIELDS = ("align_seconds", "total_seconds")

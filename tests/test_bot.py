@@ -228,3 +228,20 @@ def test_run_with_a_task_takes_no_look_capture(corpus, monkeypatch):
     arm = FakeArm()  # its capture raises
     result = LiteBot(corpus, preset("default")).run(arm, task="lego")
     assert result.status == "executed" and result.demo == "lego" and result.look is None
+
+
+def test_keyframes_out_of_the_simulated_arms_reach_are_refused_without_moving(corpus):
+    from litebot.bot import check_keyframes
+    from litebot.sim import World
+
+    kf = np.array(corpus["mug"].keyframes)
+    with World(image_size=32, renderer="tiny") as world:
+        world.move_to(corpus["mug"].context.X_WE, teleport=True)
+        q = world.robot.joints()
+        assert check_keyframes(world, kf)  # the demonstration's own keyframes are in reach
+        far = kf.copy()
+        far[2:, 0] += 0.45  # from the grasp on, 0.95 m out: past the Panda's ~0.85 m
+        check = check_keyframes(world, far)
+        np.testing.assert_allclose(world.robot.joints(), q, atol=1e-9)
+    assert not check and check.keyframe == 2 and check.known
+    assert "keyframe 2 at [0.95, 0.025, 0.48] m is out of reach" in check.message
