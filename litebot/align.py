@@ -99,6 +99,11 @@ class AlignConfig:
     planar : bool
         Objects rest on the table, so keep only the motion's turn about the vertical (the
         closed loop's target): a sphere's ICP fit may otherwise tilt the arm (seen: the ball).
+    settled_m : float
+        The closed loop stops on ``threshold_mm`` only when the estimate also asks for a step
+        shorter than this (metres): a domino line a period off looks just like the
+        demonstration's view (the view error is under the threshold) while the estimate,
+        which sees where the line ends, says to move on.
     """
 
     loop: str = "closed"
@@ -114,6 +119,7 @@ class AlignConfig:
     search_offsets: Tuple[Tuple[float, float, float], ...] = SEARCH_OFFSETS
     error_points: int = 400
     planar: bool = True
+    settled_m: float = 0.01
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -395,8 +401,8 @@ def _angle_deg(X_a, X_b) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
 
 
-def _estimate(obs_demo, live, config, features) -> MotionEstimate:
-    return estimate_motion(obs_demo, live, config, demo_features=features)
+def _estimate(obs_demo, live, config, features, prior=None) -> MotionEstimate:
+    return estimate_motion(obs_demo, live, config, demo_features=features, prior=prior)
 
 
 def _usable(est: MotionEstimate, loop: str) -> bool:
@@ -477,7 +483,9 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
     seconds = OrderedDict()
     live = _capture(robot, seconds)
     for i in range(config.max_iterations):
-        est = _estimate(obs_demo, live, estimate_config, features)
+        # the motion the arm has made so far: of equally good yaws, the estimate keeps to it
+        prior = np.asarray(live.X_WE, dtype=float) @ np.linalg.inv(X_WE_demo)
+        est = _estimate(obs_demo, live, estimate_config, features, prior)
         if not _usable(est, config.loop):
             if searched:
                 raise AlignmentFailed(f"lost the object at iteration {i}: {est.message}", searched)
@@ -506,7 +514,8 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
             X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
             X_target = X_motion @ X_WE_demo
             X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
-            done = err < config.threshold_mm
+            done = (err < config.threshold_mm
+                    and np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]) < config.settled_m)
         seconds["error"] = time.perf_counter() - t0
         last = i == config.max_iterations - 1
         moving = not done and not (last and config.loop == "closed")

@@ -130,6 +130,24 @@ class EstimateConfig:
     cluster_m : float
         Foreground pixels closer than about this in the image (at the object's depth) belong to
         one object: a domino line (4 cm spacing) is one cluster.
+    part_m : float
+        The same for the parts of an object: the demonstration's object is counted in parts
+        this far apart (a domino line has ten, a mug one). A live view of a one-part object is
+        clustered at this distance instead of ``cluster_m``, so that a distractor or clutter a
+        few centimetres from it is not merged into it.
+    near_m : float or None
+        After the decision, the live points farther than this from every demonstration point
+        moved by the estimate are dropped and ICP refines once more (metres): a distractor or
+        clutter touching the object shares its cluster and pulls the fit. None skips it.
+    prefer_prior_m : float
+        The ICP fan's hypotheses within this coarse RMS of the best count as equally good, and
+        of them the one nearest the caller's ``prior`` wins (:func:`litebot.icp.icp`): the
+        closed loop passes the motion the arm has already made, so a symmetric object's yaw
+        stays put from one iteration to the next.
+    shape_pick : bool
+        Without keypoint inliers to say which live cluster is the object, choose the one whose
+        height and footprint are most like the demonstration object's (discounted by its
+        distance from the image centre), rather than the largest.
     covisible : bool
         Clip each cloud to what the other camera could see under the estimate, then refine.
     border_px : int
@@ -160,6 +178,12 @@ class EstimateConfig:
         repeated parts (the dominoes, 4 cm apart) and ICP alike settle one period off; the
         matches then propose only slid placements too, so the shifts are tried directly. An
         empty tuple turns them off.
+    slide_evidence : tuple of 3 floats
+        For an object of several parts, a slid placement is also judged as it is, without ICP
+        (see :func:`_judge_slides`): it replaces a fit contradicting more than ``[0]`` of the
+        captures' points when it contradicts at most ``free_space_share``, at least ``[1]`` of
+        its demonstration points fall in the live view, and at least ``[2]`` of those lie within
+        5 mm of a live point.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
     """
@@ -194,6 +218,10 @@ class EstimateConfig:
     icp_fan_iterations: int = 3
     point_stride: int = 2
     cluster_m: float = 0.05
+    part_m: float = 0.01
+    near_m: float | None = 0.01
+    prefer_prior_m: float = 0.0003
+    shape_pick: bool = True
     covisible: bool = True
     border_px: int = 4
     keypoint_tolerance_m: float = 0.001
@@ -203,6 +231,7 @@ class EstimateConfig:
     hypotheses: int = 4
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
+    slide_evidence: tuple = (0.1, 0.5, 0.3)
     seed: int = 0
 
     def __post_init__(self):
@@ -243,6 +272,8 @@ class ObjectCloud:
         Side of those blocks, pixels.
     mask : ndarray of bool, shape (H, W)
         The foreground the points came from.
+    height : ndarray of shape (N,), float32
+        Each point's height above the table plane (the foreground's), metres.
     """
 
     p_W: np.ndarray
@@ -251,6 +282,7 @@ class ObjectCloud:
     cells: np.ndarray
     cell: int
     mask: np.ndarray
+    height: np.ndarray
 
     def label_at(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Cluster labels of pixels ``(rows, cols)`` (integer arrays), 0 off the foreground."""
@@ -273,6 +305,8 @@ class DemoFeatures:
         Wall time of each step.
     message : str
         Why the demonstration cannot be used, when it cannot. Falsy then.
+    parts : int
+        Parts of the demonstration's object, ``part_m`` apart (ten dominoes, one mug).
     """
 
     foreground: Foreground | None
@@ -280,6 +314,7 @@ class DemoFeatures:
     cloud: ObjectCloud | None
     seconds: dict
     message: str = ""
+    parts: int = 1
 
     def __bool__(self) -> bool:
         return not self.message
@@ -300,7 +335,9 @@ class MotionEstimate:
         Its translation column, metres (the motion about the world origin).
     decided : str
         ``"keypoints"`` (the yaw came from the keypoint solve, perhaps refined by ICP), ``"icp"``
-        (from the ICP yaw fan) or ``""`` on failure.
+        (from the ICP yaw fan), ``"hypotheses"`` (the free-space check replaced that fit with a
+        match or slide hypothesis, refined by ICP), ``"slid"`` (with a repeated object's slid
+        placement as it is, :func:`_judge_slides`) or ``""`` on failure.
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float
@@ -407,8 +444,9 @@ def _dilated(mask: np.ndarray, px: int) -> np.ndarray:
     return cv2.dilate(mask, np.ones((2 * px + 1, 2 * px + 1), np.uint8)) if px > 0 else mask
 
 
-def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
-    """Lift the foreground on a pixel grid and label its proximity clusters."""
+def _cloud(obs, fg: Foreground, config: EstimateConfig, cluster_m: float | None = None) -> ObjectCloud:
+    """Lift the foreground on a pixel grid and label its proximity clusters (pixels closer
+    than ``cluster_m``, default ``config.cluster_m``, join one)."""
     mask = fg.mask
     h, w = mask.shape
     box = _bounds(mask)
@@ -429,7 +467,7 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     # foreground's median depth) joins pixels closer than it, e.g. the ten separate bodies of a
     # domino line. Cells of g pixels keep the dilation kernel small.
     depth = float(np.median(z)) if len(z) else 1.0
-    r_px = 0.5 * config.cluster_m * K[0, 0] / depth
+    r_px = 0.5 * (config.cluster_m if cluster_m is None else cluster_m) * K[0, 0] / depth
     g = max(1, int(r_px // 4))
     coarse = np.zeros((-(-h // g), -(-w // g)), np.uint8)
     if box is not None:
@@ -446,12 +484,23 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig) -> ObjectCloud:
     joined = cv2.dilate(coarse, disc)
     _, cells = cv2.connectedComponents(joined, connectivity=8)
     cells = cells.astype(np.int32, copy=False)
-    return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask)
+    return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask, fg.height[rows, cols])
 
 
-def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np.ndarray:
+def _shape(cloud: ObjectCloud, keep: np.ndarray) -> np.ndarray:
+    """Height above the table (95th percentile) and the two planar extents (2 standard
+    deviations along the principal axes on the table) of the points ``keep``, metres."""
+    xy = cloud.p_W[keep, :2] - cloud.p_W[keep, :2].mean(axis=0)
+    extents = 2.0 * np.sqrt(np.maximum(np.linalg.eigvalsh(xy.T @ xy / max(len(xy), 1)), 0.0))
+    height = np.nanpercentile(cloud.height[keep], 95) if np.isfinite(cloud.height[keep]).any() else 0.0
+    return np.array([height, extents[1], extents[0]])
+
+
+def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
+                 like: np.ndarray | None = None) -> np.ndarray:
     """Points of the object of interest: the cluster holding most keypoint inliers, else the
-    largest cluster, discounted by its distance from the image centre."""
+    cluster most like ``like`` (the demonstration object's :func:`_shape`; when None, the
+    largest), discounted by its distance from the image centre."""
     if len(cloud.label) == 0:
         return np.zeros(0, bool)
     if uv_inliers is not None and len(uv_inliers) >= 3:
@@ -467,6 +516,10 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape) -> np
     score = []
     for i, n in zip(ids, counts):
         d = np.linalg.norm(cloud.uv[cloud.label == i].mean(axis=0) - centre) / np.linalg.norm(centre)
+        if like is not None and n >= 10:
+            # log-ratios of height and extents: a distractor twice the object's size scores e^-0.7
+            ratio = np.log(np.maximum(_shape(cloud, cloud.label == i), 1e-3) / np.maximum(like, 1e-3))
+            n = float(np.exp(-np.abs(ratio).sum()))
         score.append(n / (1.0 + 4.0 * d * d))
     return cloud.label == ids[int(np.argmax(score))]
 
@@ -511,12 +564,18 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
     t0 = time.perf_counter()
     feats = _detect(obs_demo.rgb, fg, config)
     seconds["orb"] = time.perf_counter() - t0
+    parts = 1
     if config.use_icp:
         t0 = time.perf_counter()
         cloud = _cloud(obs_demo, fg, config)
+        obj = _pick_object(cloud, None, obs_demo.depth.shape)
+        if obj.any():
+            fine = _cloud(obs_demo, fg, config, cluster_m=config.part_m).label[obj]
+            sizes = np.bincount(fine)
+            parts = int(np.count_nonzero(sizes >= 0.02 * obj.sum()))  # specks are no parts
         seconds["cloud"] = time.perf_counter() - t0
     msg = "" if feats or config.use_icp else f"demonstration: no keypoints ({feats.message})"
-    return DemoFeatures(fg, feats, cloud, seconds, msg)
+    return DemoFeatures(fg, feats, cloud, seconds, msg, max(parts, 1))
 
 
 def _no_features(obs, config) -> Features:
@@ -568,14 +627,14 @@ def _solve(lifted, config) -> Alignment:
     return modified_kabsch_umeyama(lifted.p_live_W, lifted.p_demo_W)
 
 
-def _icp(src, dst, X_init, n_yaw, config) -> ICPResult:
+def _icp(src, dst, X_init, n_yaw, config, prior=None) -> ICPResult:
     """The yaw fan (``n_yaw > 1``, untrimmed, short refinement) or the final trimmed refinement."""
     fan = n_yaw > 1
     return icp(src, dst, X_init, n_yaw=n_yaw, trim=config.icp_fan_trim if fan else config.icp_trim,
                coarse_points=config.icp_coarse_points,
                coarse_iterations=config.icp_coarse_iterations, max_points=config.icp_points,
                max_iterations=config.icp_fan_iterations if fan else config.icp_iterations,
-               rng=config.seed)
+               rng=config.seed, prior=prior, prefer_m=config.prefer_prior_m)
 
 
 def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
@@ -592,15 +651,31 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
     return again if again else res
 
 
-def _icp_decide(src, dst, X_kp, config):
+def _refine_near(res, src, dst, config) -> ICPResult:
+    """Refine ``res`` on the live points within ``config.near_m`` of the moved demonstration
+    points, when some lie farther (another object in the same cluster)."""
+    if not res or config.near_m is None or len(dst) < 10:
+        return res
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(_transform(res.X, src)).query(dst, distance_upper_bound=config.near_m)
+    keep = np.isfinite(dist)
+    if keep.mean() > 0.95 or keep.sum() < 10:
+        return res
+    again = _icp(src, dst[keep], res.X, 1, config)
+    return again if again else res
+
+
+def _icp_decide(src, dst, X_kp, config, prior=None):
     """ICP from the keypoint estimate ``X_kp`` (None when unreliable) and, unless that fits
-    within ``config.icp_accept_m``, from the yaw fan; returns (fit, decided, residuals)."""
+    within ``config.icp_accept_m``, from the yaw fan (near-ties going to the one nearest
+    ``prior``); returns (fit, decided, residuals)."""
     if X_kp is not None and config.icp_accept_m is not None:
         refined = _icp(src, dst, X_kp, 1, config)
         if refined and refined.rms <= config.icp_accept_m:
             return refined, "keypoints", {"keypoints": refined.rms}
     # One fan for both starts: with reliable keypoints its hypothesis 0 is the keypoint estimate.
-    fan = _icp(src, dst, X_kp, config.n_yaw, config)
+    fan = _icp(src, dst, X_kp, config.n_yaw, config, prior)
     decided = "icp"
     residuals = {"fan": float(fan.residuals.min()) if fan else float("inf")}
     if X_kp is not None and fan:
@@ -701,8 +776,41 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     return out
 
 
+def _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config):
+    """The best slid placement of a repeated object, judged as it is; None when none convinces.
+
+    The demonstration's close view of a domino line sees the first domino's top and the second
+    one's face; a live view a period off sees a top and a face too, further along, so a fit
+    that lands there is tighter than the true one, whose points lie on faces the live view saw
+    from another side (measured: 1.1 mm against 2.5-6 mm RMS). ICP from the true placement
+    drifts back. What tells them apart is free space: the slid fit leaves a domino where the
+    live view saw table (35-40 % of the points), the true one none. So a slid placement wins on
+    free space, with two checks that it is evidence and not empty space: most of its points
+    fall in the live view, and enough of them lie on live points."""
+    need_share, need_visible, need_near = config.slide_evidence
+    if share <= need_share or len(dst) < 10:
+        return None
+    from scipy.spatial import cKDTree
+
+    tree, best = cKDTree(dst), None
+    for X in _slide_hypotheses(chosen.X, dst, config.slide_m):
+        moved = _transform(X, src)
+        seen = _visible(moved, obs_live, config.border_px)
+        if seen.mean() < need_visible:
+            continue
+        dist, _ = tree.query(moved[seen])
+        near = float((dist < 0.005).mean())
+        if near < need_near:
+            continue
+        s = free_space_share(X, src, dst, obs_live, obs_demo, config.free_space_m)
+        if s <= config.free_space_share and (best is None or (s, -near) < best[:2]):
+            rms = float(np.sqrt(np.mean(np.sort(dist)[:max(1, int(config.icp_trim * len(dist)))] ** 2)))
+            best = (s, -near, ICPResult(X, rms, 0, 0, 0.0, np.zeros(0), True))
+    return None if best is None else best
+
+
 def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
-                  config: EstimateConfig, counts, residuals):
+                  config: EstimateConfig, counts, residuals, repeated: bool = False):
     """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
     hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS;
     one replaces ``chosen`` only when it at least halves the share."""
@@ -725,6 +833,11 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         # only tell, fits its own silhouette about as well and may shave off a few per cent)
         if s < best_share - config.free_space_share and s < 0.5 * best_share:
             best, best_share = fit, s
+    if best is chosen and repeated:
+        slid = _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config)
+        if slid is not None:
+            residuals["free_space"] = slid[0]
+            return slid[2], "slid"
     if best is chosen:
         return chosen, decided
     residuals["free_space"] = best_share
@@ -732,7 +845,8 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
 
 
 def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
-                    demo_features: DemoFeatures | None = None) -> MotionEstimate:
+                    demo_features: DemoFeatures | None = None,
+                    prior: np.ndarray | None = None) -> MotionEstimate:
     """Estimate the object's motion from the demonstration scene to the live one.
 
     Parameters
@@ -745,6 +859,9 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     demo_features : DemoFeatures, optional
         :func:`prepare_demo` of ``obs_demo`` with the same config, computed once per
         demonstration; computed here when not given (its time is not in ``seconds``).
+    prior : ndarray of shape (4, 4), optional
+        A motion to prefer among equally good ICP yaws (``config.prefer_prior_m``): the closed
+        loop passes the one the arm has already made, ``X_WE_here X_WE_demo^-1``.
 
     Returns
     -------
@@ -811,19 +928,24 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
     t0 = time.perf_counter()
-    cloud_live = _cloud(obs_live, fg_live, config)
-    src = demo.cloud.p_W[_pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)]
-    dst = cloud_live.p_W[_pick_object(cloud_live, uv_in_live, obs_live.depth.shape)]
+    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
+    src = demo.cloud.p_W[in_demo]
+    like = _shape(demo.cloud, in_demo) if config.shape_pick and len(src) >= 10 else None
+    dst = cloud_live.p_W[_pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like)]
     seconds["cloud"] = time.perf_counter() - t0
     counts["points_demo"], counts["points_live"] = len(src), len(dst)
     t0 = time.perf_counter()
     X_kp = alignment.as_matrix() if reliable else None
-    chosen, decided, residuals = _icp_decide(src, dst, X_kp, config)
+    chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
     chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     seconds["icp"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,
-                                    fg_live, demo.foreground, config, counts, residuals)
+                                    fg_live, demo.foreground, config, counts, residuals,
+                                    repeated=demo.parts > 1)
+    if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest
+        chosen = _refine_near(chosen, src, dst, config)
     seconds["free_space"] = time.perf_counter() - t0
     if not chosen:
         if reliable:

@@ -191,7 +191,8 @@ def _iterate_one(tree, src, R, t, iterations, trim, tolerance):
 def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
         n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 300,
         coarse_iterations: int = 8, max_points: int = 1000, max_iterations: int = 20,
-        tolerance: float = 1e-6, rng=0) -> ICPResult:
+        tolerance: float = 1e-6, rng=0, prior: np.ndarray | None = None,
+        prefer_m: float = 0.0) -> ICPResult:
     """Align ``source`` (demonstration foreground points) onto ``target`` (live ones).
 
     Hypothesis ``k`` starts from ``X_init`` composed with a yaw of ``2 pi k / n_yaw`` about
@@ -220,6 +221,13 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
         Stop when the trimmed RMS changes by less than this, metres.
     rng : int or numpy.random.Generator
         Seed for the subsamples.
+    prior : ndarray of shape (4, 4), optional
+        A transform to stay near: of the hypotheses whose coarse RMS is within ``prefer_m`` of
+        the best, the one whose rotation is nearest the prior's wins. A symmetric object (the
+        lego's four-fold studs) fits equally well at several yaws; without a preference the
+        winner flips between them from one capture to the next.
+    prefer_m : float
+        That tolerance, metres (0: the lowest RMS wins, as without a prior).
 
     Returns
     -------
@@ -256,6 +264,11 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
                                       subsample(source, coarse_points), R0, t0,
                                       coarse_iterations, trim, tolerance)
     best = int(np.argmin(coarse_rms))
+    if prior is not None and n_yaw > 1 and prefer_m > 0:
+        near = np.flatnonzero(coarse_rms <= coarse_rms[best] + prefer_m)
+        # rotation angle between each near-best hypothesis and the prior: trace(R_prior^T R_k)
+        cos = (np.einsum("ij,kij->k", np.asarray(prior, float)[:3, :3], R[near]) - 1.0) / 2.0
+        best = int(near[np.argmax(cos)])
     R, t, rms, its, converged = _iterate(tree, subsample(source, max_points), R[best:best + 1],
                                          t[best:best + 1], max_iterations, trim, tolerance)
     X = np.eye(4)

@@ -22,11 +22,11 @@ trajectory transfer.
        lifted points' principal axes, and the number of parts. A blob cut by the image border
        has a truncated footprint; then only "the live part is not larger" is checked.
     3. *Shortlist.* A similarity ``exp(-distance)`` for every (live blob, demonstration blob)
-       pair, weighted by the live blob's salience (central, whole blobs count most: the robot
-       was pointed at the task's object) and by how near the live blob stands to where the
-       demonstration's object stood on the table (the context's camera pose places it; of two
-       known objects in view, a distractor is rarely where its own demonstration was); a
-       demonstration scores its best pair. This stage only
+       pair, weighted by the live blob's salience (central, whole blobs count most) and by how
+       near the live blob stands to where the demonstration's object stood on the table (the
+       context's camera pose places it; of two known objects in view, the task's is the one
+       nearer its own demonstration's place: ``NEAR_M``; a blob of several parts, a domino line,
+       is placed by its part nearest that place); a demonstration scores its best pair. This stage only
        reads cached vectors and costs well under a millisecond per hundred demonstrations.
     4. *Re-rank* the ``top_k`` best by the number of GMS-consistent ORB matches (3.7) between
        the live foreground and each one's cached keypoints; a textured object (jenga's print,
@@ -78,9 +78,14 @@ GREY_SAT = 0.25  # HSV saturation below which a pixel is grey (black, white, woo
 SHAPE_FIELDS = ("log_height", "log_part_area", "elongation", "log_parts", "truncated",
                 "cx", "cy", "wx", "wy")
 #: how far (m, on the table) a live object may stand from where its demonstration's object stood
-#: before the pair's similarity halves: the suites move objects up to ~10 cm, distractors stand
-#: elsewhere
-NEAR_M = 0.18
+#: before the pair's similarity halves. The scenes move the task object up to 10 cm from its
+#: demonstration's place and stand a distractor at least 12 cm, and 1.5 times farther, from its
+#: own (``litebot.scenes.generate_suite``); halving there puts a distractor at a third or less
+#: of the task object's weight. At 18 cm a distractor that looked more like its demonstration
+#: than a domino line (a long object seen whole) looked like its own outscored the line.
+NEAR_M = 0.12
+#: the appearance similarity enters the shortlist score to this power (1: as it is)
+APPEARANCE_POWER = 0.5
 N_COLOUR = N_HUE * N_SAT + N_VAL
 #: distance weights: colour (Hellinger), log height, log part area, elongation, log part count
 WEIGHTS = dict(colour=3.0, height=1.5, area=1.0, elongation=1.0, parts=0.3)
@@ -159,11 +164,16 @@ class BlobDescriptor:
         on the table, (wx, wy) in the world frame (m), from its pixels' depth and the camera pose.
     labels : ndarray of shape (H, W), int32
         Blob label per pixel (0 background), for figures; not cached.
+    nearest : tuple of ndarray of shape (P, 2), or None
+        Each blob's footprint on the table, world xy (m), up to 200 points: where a blob of
+        several parts stands is told by its part nearest a demonstration's place
+        (:func:`_proximity`). Not cached.
     """
 
     colour: np.ndarray
     shape: np.ndarray
     labels: np.ndarray = None
+    nearest: tuple = None
 
     def __len__(self) -> int:
         return len(self.colour)
@@ -251,7 +261,7 @@ def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float
     z_med = float(np.median(obs.depth[fg.mask]))
     labels = _cluster(obs, fg.mask, fg.height, max(1, int(round(cluster_m * f / z_med / 2))))
     _, parts = cv2.connectedComponents(fg.mask.astype(np.uint8), connectivity=8)
-    colours, shapes, keep = [], [], np.zeros_like(labels)
+    colours, shapes, footprints, keep = [], [], [], np.zeros_like(labels)
     for lab in range(1, labels.max() + 1):
         sel = labels == lab
         rows, cols = np.nonzero(sel)
@@ -272,7 +282,9 @@ def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float
             else np.array([1.0, 1.0])
         elong = 1.0 - float(np.sqrt(max(ev[0], 0.0) / max(ev[1], 1e-12)))
         truncated = float(rows.min() <= 1 or cols.min() <= 1 or rows.max() >= h - 2 or cols.max() >= w - 2)
-        p_W = transform_points(np.asarray(obs.X_WC, float), np.stack([x, y, z], 1)).mean(axis=0)
+        points_W = transform_points(np.asarray(obs.X_WC, float), np.stack([x, y, z], 1))
+        p_W = points_W.mean(axis=0)
+        footprints.append(points_W[::max(1, len(points_W) // 200), :2])
         shapes.append([np.log(max(height, 1e-3)), np.log(float(np.median(part_areas))), elong,
                        np.log(len(part_areas)), truncated, (cols.mean() + 0.5) / w, (rows.mean() + 0.5) / h,
                        p_W[0], p_W[1]])
@@ -280,7 +292,7 @@ def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float
         keep[sel] = len(shapes)
     if not shapes:
         return empty
-    return BlobDescriptor(np.array(colours), np.array(shapes), keep)
+    return BlobDescriptor(np.array(colours), np.array(shapes), keep, tuple(footprints))
 
 
 def _pair_distance(live_colour, live_shape, colour, shape) -> np.ndarray:
@@ -308,12 +320,22 @@ def _salience(shape: np.ndarray) -> np.ndarray:
     return (1.0 - 0.3 * r ** 2) * np.where(shape[:, 4] > 0, 0.85, 1.0)
 
 
-def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m) -> np.ndarray:
+def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m, nearest=None) -> np.ndarray:
     """How plausibly each live blob is each demonstration blob's object, moved: 1 where it stands
-    where the demonstrated object stood, 1/2 at ``near_m`` away. ndarray of shape (L, B)."""
+    where the demonstrated object stood, 1/2 at ``near_m`` away. ndarray of shape (L, B).
+
+    A live blob of several parts (a domino line) is measured from its footprint point
+    (``nearest``) nearest the demonstration's blob: the demonstration's close view saw only the
+    line's first dominoes, the wider live view sees all ten, so their centroids stand 15 cm
+    apart where the first domino has not moved. Other blobs are measured from their centroid."""
     if near_m is None:
         return np.ones((len(live_shape), len(shape)))
     d2 = ((live_shape[:, None, 7:9] - shape[None, :, 7:9]) ** 2).sum(-1)
+    if nearest is not None:
+        for i, points in enumerate(nearest):
+            if live_shape[i, 3] > 0 and len(points):  # log parts > 0: more than one part
+                gaps = ((points[:, None, :] - shape[None, :, 7:9]) ** 2).sum(-1)
+                d2[i] = np.minimum(d2[i], gaps.min(axis=0))
     return np.exp(-np.log(2.0) * d2 / near_m ** 2)
 
 
@@ -337,14 +359,18 @@ def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray
     Returns
     -------
     ndarray of shape (n_demos,)
-        ``max over pairs of salience(live blob) * proximity * exp(-distance)``; 0 for a
+        ``max over pairs of salience(live blob) * proximity * exp(-distance) ** APPEARANCE_POWER``; 0 for a
         demonstration without blobs, or when the live view has none.
     """
     out = np.zeros(n_demos)
     if len(live) == 0 or len(colour) == 0:
         return out
-    sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape))
-    sim = sim * _proximity(live.shape, shape, near_m)
+    # the look says what a blob is, where it stands which task is meant: the square root keeps
+    # a distractor that looks more like its own demonstration than the task object looks like
+    # its own (a domino line seen whole against the close view of its first dominoes) from
+    # outscoring a task object that stands where its demonstration had it
+    sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape)) ** APPEARANCE_POWER
+    sim = sim * _proximity(live.shape, shape, near_m, live.nearest)
     best = (sim * _salience(live.shape)[:, None]).max(axis=0)
     np.maximum.at(out, owner, best)
     return out

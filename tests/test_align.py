@@ -118,3 +118,59 @@ def test_a_step_the_reach_query_refuses_is_halved_not_commanded():
     X, why = _move_or_halve(arm, X_here, X_next, AlignConfig(), {})
     assert arm.moves == [] and np.array_equal(X, X_here)
     assert why.startswith("unreachable: end-effector pose at [0.1, 0.0, 0.0] m") and "mm" in why
+
+
+def test_a_small_view_error_does_not_stop_the_loop_while_the_estimate_says_move(monkeypatch):
+    """A domino line a period off looks like the demonstration's view: the closed loop stops
+    on the view error only when the estimate, too, asks for less than ``settled_m``."""
+    from types import SimpleNamespace
+
+    import litebot.align as A
+
+    demo_X_WE = np.eye(4)
+    demo = SimpleNamespace(context=SimpleNamespace(X_WE=demo_X_WE, X_WC=np.eye(4)))
+    features = SimpleNamespace(cloud=SimpleNamespace(p_W=np.zeros((10, 3))))
+    object_x = 0.04  # where the object truly is: 4 cm along x
+
+    class Estimate(SimpleNamespace):
+        def __bool__(self):
+            return True
+
+    def estimate(obs_demo, live, config, features, prior=None):
+        X = np.eye(4)
+        X[0, 3] = object_x - live.X_WE[0, 3]  # the motion still to make, from where the arm is
+        X = X @ live.X_WE  # ... as a motion of the demonstration scene
+        return Estimate(X_motion=X, counts={}, seconds={}, decided="icp", foreground=None,
+                        matches=None, alignment=None)
+
+    arm = _Arm(x_max=1.0)
+    arm.capture = lambda: SimpleNamespace(X_WE=arm.ee_pose())
+    monkeypatch.setattr(A, "_estimate", estimate)
+    monkeypatch.setattr(A, "view_error_mm", lambda *a, **k: 0.5)  # always "looks aligned"
+    result = A.align(arm, demo, AlignConfig(), EstimateConfig(), features)
+    assert result.converged and arm.moves == [pytest.approx(object_x)]
+    assert result.X_WE_final[0, 3] == pytest.approx(object_x)
+    arm = _Arm(x_max=1.0)
+    arm.capture = lambda: SimpleNamespace(X_WE=arm.ee_pose())
+    result = A.align(arm, demo, AlignConfig(settled_m=np.inf), EstimateConfig(), features)
+    assert result.converged and arm.moves == []  # the old rule: stopped where it started
+
+
+def test_a_symmetric_lego_keeps_one_yaw_through_the_loop():
+    """A lego moved 9 cm and turned -63 deg (a scene of our own): its studs fit every 90 degrees,
+    and without a prior the ICP fan's winner flipped between them capture by capture, so the arm
+    never settled (8 iterations, the grasp missed); preferring the yaw the arm has already made,
+    the loop converges in two or three."""
+    from dataclasses import replace
+
+    from litebot import LiteBot, load_corpus, preset
+
+    corpus = load_corpus("data/demos")
+    runs = {}
+    for label, prefer in (("off", 0.0), ("on", EstimateConfig().prefer_prior_m)):
+        config = preset("default")
+        config = config.replace(estimate=replace(config.estimate, prefer_prior_m=prefer))
+        with _world("lego", (0.53, -0.05), -1.1) as world:
+            result = LiteBot(corpus, config).run(world, demo="lego")
+            runs[label] = (bool(world.check("lego")), len(result.align.iterations))
+    assert runs["off"][0] is False and runs["on"][0] and runs["on"][1] <= 3, runs

@@ -158,23 +158,89 @@ def test_motion_within_5mm_and_3deg_at_1024(scenes_1024, name):
     assert_accurate(scenes_1024[name], name)
 
 
-def test_domino_line_slid_by_a_period_is_caught_by_the_slide_hypotheses():
-    """A line turned +25 deg and moved 5 cm (a scene of our own, in no suite): without the slide
-    hypotheses the loop settles a period off and pushes nothing; with them every domino falls."""
+def test_domino_line_a_period_off_is_caught_by_free_space():
+    """A line moved 8 cm and turned -31 deg (a scene of our own, in no suite), its first domino
+    at the edge of the start pose's view: ICP and keypoints both settle two dominoes along and
+    the push leaves one standing; judging the slid placements by free space finds the line."""
     from dataclasses import replace
 
     from litebot import LiteBot, load_corpus, preset
     from litebot.sim import World
 
     trial = parse_trial({"id": "domino-period", "task": "domino", "objects": [
-        {"name": "domino", "position": [0.545, 0.03, 0.455], "euler": [0.0, 0.0, 0.44]}]})
+        {"name": "domino", "position": [0.425, 0.005, 0.455], "euler": [0.0, 0.0, -0.55]}]})
     corpus = load_corpus("data/demos")
     outcomes = {}
-    for slide in ((), EstimateConfig().slide_m):
+    for label, need_share in (("off", 1.0), ("on", EstimateConfig().slide_evidence[0])):
         config = preset("default")
-        config = config.replace(estimate=replace(config.estimate, slide_m=slide))
+        evidence = (need_share,) + EstimateConfig().slide_evidence[1:]
+        config = config.replace(estimate=replace(config.estimate, slide_evidence=evidence))
         with World.from_trial(trial, image_size=512) as world:
-            LiteBot(corpus, config).run(world, demo="domino")
-            outcomes[slide] = world.check("domino")
-    assert not outcomes[()], outcomes[()].message
-    assert outcomes[EstimateConfig().slide_m], outcomes[EstimateConfig().slide_m].message
+            result = LiteBot(corpus, config).run(world, demo="domino")
+            outcomes[label] = (world.check("domino"), [it.decided for it in result.align.iterations])
+    assert not outcomes["off"][0], outcomes["off"]
+    assert outcomes["on"][0] and "slid" in outcomes["on"][1], outcomes["on"]
+
+
+def _near_scene(task, xy_yaw, others):
+    """The task's demonstration context, and a live capture from its start pose of a scene of
+    our own (in no suite): the object at ``xy_yaw`` and other objects near it."""
+    from litebot.demo import load
+    from litebot.evaluate import demo_object_poses
+    from litebot.scenes import is_clutter
+    from litebot.sim import World
+
+    demo = load(f"data/demos/{task}")
+    x, y, yaw = xy_yaw
+    spec = {"id": f"{task}-near", "task": task,
+            "objects": [{"name": task, "position": [x, y, 0.45], "euler": [0.0, 0.0, yaw]}],
+            "distractors": [], "clutter": []}
+    for name, ox, oy in others:
+        spec["clutter" if is_clutter(name) else "distractors"].append(
+            {"name": name, "position": [ox, oy, 0.46]})
+    with World.from_trial(parse_trial(spec), image_size=512) as world:
+        world.move_to(demo.context.X_WE)
+        live, X_live = world.capture(), world.object_pose(task)
+    X_demo = demo_object_poses(tasks=(task,), simulator="inline")[task]
+    return demo.context, live, X_demo, X_live
+
+
+def test_a_distractor_beside_the_lego_is_not_taken_for_it():
+    """A mug 13 cm from a lego turned -57 deg: without keypoint inliers on the lego the old
+    choice, the largest cluster, was the mug (17 cm off); clustered in parts and chosen by
+    shape, the lego is found to the millimetre."""
+    from dataclasses import replace
+
+    demo, live, X_demo, X_live = _near_scene("lego", (0.58, 0.04, -1.0), [("mug", 0.52, -0.1)])
+    old = replace(EstimateConfig(), part_m=EstimateConfig().cluster_m, shape_pick=False, near_m=None)
+    errors = {}
+    for name, config in (("old", old), ("new", EstimateConfig())):
+        est = estimate_motion(demo, live, config)
+        errors[name] = motion_errors("lego", est.X_motion, X_demo, X_live)[0]
+    assert errors["old"] > 0.05 and errors["new"] < 0.003, errors
+
+
+def test_demonstration_objects_are_counted_in_parts():
+    from litebot.demo import load_corpus
+
+    parts = {d.name: prepare_demo(d.context).parts for d in load_corpus("data/demos")}
+    assert parts["domino"] >= 2
+    assert all(parts[k] == 1 for k in ("lego", "mug", "ball", "jenga")), parts
+
+
+def test_refine_near_drops_a_touching_neighbour():
+    """A box's points with a blob of clutter touching its side: ICP on everything is pulled
+    towards the blob; refined on the points near the moved box, it is not."""
+    from litebot.estimate import _icp, _refine_near
+
+    rng = np.random.default_rng(3)
+    box = rng.uniform([-0.075, -0.025, 0.0], [0.075, 0.025, 0.03], (800, 3))
+    X = np.eye(4)
+    X[:3, 3] = [0.004, -0.003, 0.0]
+    blob = rng.normal([0.0, 0.045, 0.015], 0.008, (1500, 3))  # more than ICP's trim drops
+    dst = np.vstack([box + X[:3, 3], blob])
+    config = EstimateConfig()
+    first = _icp(box, dst, np.eye(4), 1, config)
+    again = _refine_near(first, box, dst, config)
+    assert np.linalg.norm(first.X[:3, 3] - X[:3, 3]) > 0.001
+    assert np.linalg.norm(again.X[:3, 3] - X[:3, 3]) < 0.0002

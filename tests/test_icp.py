@@ -96,3 +96,20 @@ def test_fan_queries_find_the_same_neighbours_as_scipy(rng):
             d, i = _Target(tree).query(p)
             np.testing.assert_array_equal(d, d_ref)
             np.testing.assert_array_equal(tgt[i], tgt[i_ref])
+
+
+def test_a_prior_settles_a_symmetric_shape_on_the_nearest_yaw():
+    """Four studs on a square fit equally well every 90 degrees; the fan then flips between those
+    yaws from one capture to the next unless a prior says which to keep."""
+    rng = np.random.default_rng(5)
+    corners = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * 0.015
+    plate = np.concatenate([np.c_[c + rng.normal(0, 0.003, (150, 2)), rng.uniform(0, 0.01, 150)]
+                            for c in corners])
+    R = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.array([np.radians(20.0)]))[0]
+    moved = plate @ R.T + [0.01, -0.02, 0.0]
+    for prior_deg, want_deg in ((0.0, 20.0), (90.0, 110.0), (-70.0, -70.0)):
+        prior = np.eye(4)
+        prior[:3, :3] = axis_angle_matrix(np.array([0.0, 0.0, 1.0]), np.array([np.radians(prior_deg)]))[0]
+        fit = icp(plate, moved, n_yaw=12, prior=prior, prefer_m=0.0005, rng=0)
+        yaw = np.degrees(np.arctan2(fit.X[1, 0], fit.X[0, 0]))
+        assert abs((yaw - want_deg + 180) % 360 - 180) < 10.0, (prior_deg, yaw)  # not 90 off

@@ -155,3 +155,20 @@ def test_where_objects_stand_breaks_a_tie_between_two_known_objects():
     assert near[0] > 1.5 * near[1]
     blind = shortlist_scores(live, colour, shape, np.array([0, 1]), 2, near_m=None)
     np.testing.assert_allclose(blind[0], blind[1])
+
+
+def test_a_line_of_parts_is_placed_by_its_part_nearest_the_demonstration():
+    """A domino line seen whole has its centroid 15 cm from the demonstration's close view of
+    its first dominoes although the first one has not moved; a one-part blob is placed by its
+    centroid."""
+    from litebot.retrieval import BlobDescriptor, _proximity
+
+    demo_shape = np.zeros((1, 9))
+    demo_shape[0, 7:9] = [0.52, 0.0]
+    live_shape = np.zeros((2, 9))
+    live_shape[:, 7:9] = [[0.67, 0.0], [0.67, 0.0]]
+    live_shape[0, 3] = np.log(10)  # ten parts
+    footprint = np.c_[np.linspace(0.5, 0.85, 50), np.zeros(50)]
+    live = BlobDescriptor(np.zeros((2, 4)), live_shape, nearest=(footprint, footprint))
+    prox = _proximity(live.shape, demo_shape, 0.12, live.nearest)
+    assert prox[0, 0] > 0.99 and prox[1, 0] < 0.4
