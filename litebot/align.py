@@ -104,6 +104,12 @@ class AlignConfig:
         shorter than this (metres): a domino line a period off looks just like the
         demonstration's view (the view error is under the threshold) while the estimate,
         which sees where the line ends, says to move on.
+    still_m, still_deg, still_factor : float
+        It also stops when the estimate asks for less than ``still_m`` (metres) and
+        ``still_deg`` (degrees) while the view error is under ``still_factor`` times the
+        threshold: on noisy depth (a real camera's, or ``litebot.sim.perturb``'s 2 mm) the
+        nearest-point error has a floor near the threshold, and the loop would otherwise spend
+        every iteration verifying a pose both measures agree on.
     """
 
     loop: str = "closed"
@@ -120,6 +126,9 @@ class AlignConfig:
     error_points: int = 400
     planar: bool = True
     settled_m: float = 0.01
+    still_m: float = 0.002
+    still_deg: float = 1.0
+    still_factor: float = 3.0
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -514,8 +523,10 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
             X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
             X_target = X_motion @ X_WE_demo
             X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
-            done = (err < config.threshold_mm
-                    and np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]) < config.settled_m)
+            asked_m = float(np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]))
+            done = ((err < config.threshold_mm and asked_m < config.settled_m)
+                    or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
+                        and _angle_deg(X_here, X_target) < config.still_deg))
         seconds["error"] = time.perf_counter() - t0
         last = i == config.max_iterations - 1
         moving = not done and not (last and config.loop == "closed")
@@ -531,7 +542,10 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
                                        f"{config.threshold_mm:.0f} mm after the move")
             break
         if done:
-            converged, reason = True, f"camera-frame error {err:.2f} mm < {config.threshold_mm} mm"
+            converged, reason = True, (
+                f"camera-frame error {err:.2f} mm < {config.threshold_mm} mm" if err < config.threshold_mm
+                else f"camera-frame error {err:.2f} mm, the estimate asking for under "
+                     f"{1000 * config.still_m:.0f} mm and {config.still_deg:g} deg")
             break
         errs = [it.error_mm for it in iterations]
         if unreachable:

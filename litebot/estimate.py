@@ -516,10 +516,11 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
     score = []
     for i, n in zip(ids, counts):
         d = np.linalg.norm(cloud.uv[cloud.label == i].mean(axis=0) - centre) / np.linalg.norm(centre)
-        if like is not None and n >= 10:
-            # log-ratios of height and extents: a distractor twice the object's size scores e^-0.7
+        if like is not None:
+            # log-ratios of height and extents: a distractor twice the object's size scores
+            # e^-0.7; a speck of a few points (depth noise above the table margin) scores 0
             ratio = np.log(np.maximum(_shape(cloud, cloud.label == i), 1e-3) / np.maximum(like, 1e-3))
-            n = float(np.exp(-np.abs(ratio).sum()))
+            n = float(np.exp(-np.abs(ratio).sum())) if n >= 10 else 0.0
         score.append(n / (1.0 + 4.0 * d * d))
     return cloud.label == ids[int(np.argmax(score))]
 
@@ -651,16 +652,39 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
     return again if again else res
 
 
-def _refine_near(res, src, dst, config) -> ICPResult:
-    """Refine ``res`` on the live points within ``config.near_m`` of the moved demonstration
-    points, when some lie farther (another object in the same cluster)."""
+#: when fewer than this share of the live points lie near the fit, the fit is decided again on them
+NEAR_REDECIDE = 0.8
+
+
+def _near_points(res, src, dst, config) -> np.ndarray | None:
+    """Which live points lie within ``config.near_m`` of the demonstration points moved by
+    ``res``; None when that cannot be asked (no fit, no ``near_m``, too few points)."""
     if not res or config.near_m is None or len(dst) < 10:
-        return res
+        return None
     from scipy.spatial import cKDTree
 
     dist, _ = cKDTree(_transform(res.X, src)).query(dst, distance_upper_bound=config.near_m)
     keep = np.isfinite(dist)
-    if keep.mean() > 0.95 or keep.sum() < 10:
+    return keep if keep.sum() >= 10 else None
+
+
+def _within_reach(res, src, dst, margin_m: float = 0.01) -> np.ndarray | None:
+    """Which live points lie, on the table, within the demonstration object's reach (its
+    points' largest distance from their centroid, plus ``margin_m``) of where ``res`` puts
+    that centroid: a test that does not depend on the fit's yaw. None without a fit."""
+    if not res or len(dst) < 10 or len(src) < 3:
+        return None
+    c = src.mean(axis=0)
+    reach = float(np.linalg.norm(src[:, :2] - c[:2], axis=1).max()) + margin_m
+    keep = np.linalg.norm(dst[:, :2] - _transform(res.X, c[None])[0, :2], axis=1) <= reach
+    return keep if keep.sum() >= 10 else None
+
+
+def _refine_near(res, src, dst, config) -> ICPResult:
+    """Refine ``res`` on the live points within ``config.near_m`` of the moved demonstration
+    points, when some lie farther (another object in the same cluster)."""
+    keep = _near_points(res, src, dst, config)
+    if keep is None or keep.mean() > 0.95:
         return res
     again = _icp(src, dst[keep], res.X, 1, config)
     return again if again else res
@@ -939,6 +963,16 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     X_kp = alignment.as_matrix() if reliable else None
     chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
     chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
+    # (a line of parts reaches beyond what its demonstration's view saw of it: not for it)
+    near = _within_reach(chosen, src, dst) if demo.parts == 1 else None
+    if near is not None and near.mean() < NEAR_REDECIDE:
+        # another object shares the cluster (a distractor touching it in the image): decide
+        # again on the live points within the object's reach of where the fit put its centre;
+        # the mug's handle is then not outweighed by it, wherever the first fit turned it
+        dst = dst[near]
+        counts["points_live"] = len(dst)
+        chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
+        chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     seconds["icp"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,

@@ -340,7 +340,8 @@ def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m, nearest=None) 
 
 
 def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray,
-                     owner: np.ndarray, n_demos: int, near_m=NEAR_M) -> np.ndarray:
+                     owner: np.ndarray, n_demos: int, near_m=NEAR_M,
+                     appearance_power: float = APPEARANCE_POWER) -> np.ndarray:
     """Best-pair similarity of each demonstration from stacked blob descriptors.
 
     Parameters
@@ -355,6 +356,8 @@ def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray
         (:func:`_proximity`): of two known objects in view, the one the demonstration was shown
         near is the task's. The context carries its camera pose (thesis 3.2.4), so this is known
         from the demonstration alone. None ignores where objects stand.
+    appearance_power : float
+        The appearance similarity enters to this power (:data:`APPEARANCE_POWER`; 1: as it is).
 
     Returns
     -------
@@ -369,7 +372,7 @@ def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray
     # a distractor that looks more like its own demonstration than the task object looks like
     # its own (a domino line seen whole against the close view of its first dominoes) from
     # outscoring a task object that stands where its demonstration had it
-    sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape)) ** APPEARANCE_POWER
+    sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape)) ** appearance_power
     sim = sim * _proximity(live.shape, shape, near_m, live.nearest)
     best = (sim * _salience(live.shape)[:, None]).max(axis=0)
     np.maximum.at(out, owner, best)
@@ -604,7 +607,8 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
     method : {"classical", "dino"}
     **options
         classical: ``top_k`` (3) demonstrations re-ranked by ORB/GMS, ``rerank`` (True),
-        ``rerank_weight`` (0.3), ``cluster_m``, ``min_area_m2``, ``margin_m`` (see
+        ``rerank_weight`` (0.3), ``near_m`` (:data:`NEAR_M`), ``appearance_power``
+        (:data:`APPEARANCE_POWER`), ``cluster_m``, ``min_area_m2``, ``margin_m`` (see
         :func:`describe_blobs`). dino: ``vit_weights`` (path of a DINO checkpoint),
         ``arch`` ("vit_base8" unless the file says), ``threads``. Both: ``write_cache`` (True).
 
@@ -667,7 +671,8 @@ def _classical(live, entries, seconds, options):
     seconds["live_blobs"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     colour, shape, owner = stack_entries(entries)
-    short = shortlist_scores(blobs, colour, shape, owner, len(entries), options.get("near_m", NEAR_M))
+    short = shortlist_scores(blobs, colour, shape, owner, len(entries), options.get("near_m", NEAR_M),
+                             options.get("appearance_power", APPEARANCE_POWER))
     seconds["shortlist"] = time.perf_counter() - t0
     detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {}}
     if not options.get("rerank", True) or len(blobs) == 0:

@@ -174,3 +174,32 @@ def test_a_symmetric_lego_keeps_one_yaw_through_the_loop():
             result = LiteBot(corpus, config).run(world, demo="lego")
             runs[label] = (bool(world.check("lego")), len(result.align.iterations))
     assert runs["off"][0] is False and runs["on"][0] and runs["on"][1] <= 3, runs
+
+
+def test_noisy_depth_stops_the_loop_where_estimate_and_view_agree(monkeypatch):
+    """With noisy depth the view error's floor sits near the threshold: the loop stops when the
+    estimate asks for no step and the error is within ``still_factor`` of the threshold, and
+    not when the error is beyond it."""
+    from types import SimpleNamespace
+
+    import litebot.align as A
+
+    demo = SimpleNamespace(context=SimpleNamespace(X_WE=np.eye(4), X_WC=np.eye(4)))
+    features = SimpleNamespace(cloud=SimpleNamespace(p_W=np.zeros((10, 3))))
+
+    class Estimate(SimpleNamespace):
+        def __bool__(self):
+            return True
+
+    def stay(obs_demo, live, config, features, prior=None):  # "you are there"
+        return Estimate(X_motion=live.X_WE.copy(), counts={}, seconds={}, decided="icp",
+                        foreground=None, matches=None, alignment=None)
+
+    monkeypatch.setattr(A, "_estimate", stay)
+    for view_mm, converged, captures in ((4.0, True, 1), (7.0, False, 3)):
+        monkeypatch.setattr(A, "view_error_mm", lambda *a, **k: view_mm)
+        arm = _Arm(x_max=1.0)
+        arm.capture = lambda: SimpleNamespace(X_WE=arm.ee_pose())
+        result = A.align(arm, demo, AlignConfig(max_iterations=3), EstimateConfig(), features)
+        assert result.converged is converged and len(result.iterations) == captures
+        assert not converged or "asking for under 2 mm" in result.reason

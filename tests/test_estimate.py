@@ -244,3 +244,52 @@ def test_refine_near_drops_a_touching_neighbour():
     again = _refine_near(first, box, dst, config)
     assert np.linalg.norm(first.X[:3, 3] - X[:3, 3]) > 0.001
     assert np.linalg.norm(again.X[:3, 3] - X[:3, 3]) < 0.0002
+
+
+def _cloud_of(clusters):
+    """An ObjectCloud of labelled point clusters (their heights are their z), for the pickers."""
+    from litebot.estimate import ObjectCloud
+
+    p = np.concatenate(clusters)
+    label = np.concatenate([np.full(len(c), i + 1) for i, c in enumerate(clusters)])
+    uv = np.full((len(p), 2), 256.0)
+    return ObjectCloud(p, uv, label, np.zeros((1, 1), np.int32), 512, np.zeros((512, 512), bool),
+                       p[:, 2].astype(np.float32))
+
+
+def test_a_speck_of_depth_noise_is_not_taken_for_the_object():
+    """Depth noise leaves specks of a few points above the table margin; chosen by shape, they
+    must score nothing, however central (they scored their point count before: 5 beat e^-0.3)."""
+    from litebot.estimate import _pick_object, _shape
+
+    rng = np.random.default_rng(0)
+    lego = np.c_[rng.uniform(-0.016, 0.016, (300, 2)) + [0.6, 0.0], rng.uniform(0.0, 0.023, 300)]
+    speck = np.c_[rng.normal([0.55, 0.02], 0.001, (6, 2)), np.full(6, 0.006)]
+    cloud = _cloud_of([lego * [1, 1, 1.2], speck])
+    like = _shape(_cloud_of([lego]), np.ones(len(lego), bool))
+    picked = _pick_object(cloud, None, (512, 512), like)
+    assert picked.sum() == len(lego) and not picked[len(lego):].any()
+
+
+def test_within_reach_keeps_the_handle_wherever_the_fit_turned_it():
+    """A mug's points with a block touching it: the points within the mug's reach of the fit's
+    centre are kept whatever the fit's yaw (a test near the moved points would drop the live
+    handle when the fit turned it away), and the block beyond is dropped."""
+    from litebot.estimate import _within_reach
+    from litebot.icp import ICPResult
+
+    rng = np.random.default_rng(1)
+    body = np.c_[rng.normal(0, 0.02, (400, 2)).clip(-0.04, 0.04), rng.uniform(0, 0.1, 400)]
+    handle = np.c_[rng.uniform(0.045, 0.075, (60, 1)), rng.uniform(-0.01, 0.01, (60, 1)),
+                   rng.uniform(0.03, 0.08, (60, 1))]
+    mug = np.vstack([body, handle])
+    block = np.c_[rng.uniform(0.12, 0.2, (300, 1)), rng.uniform(-0.03, 0.03, (300, 1)),
+                  rng.uniform(0, 0.03, (300, 1))]
+    dst = np.vstack([mug, block])
+    c = mug.mean(axis=0)
+    for yaw in (0.0, 2.5):  # the right turn, and one that puts the handle on the other side
+        X = np.eye(4)  # turned about the mug's centroid, as the ICP fan turns its hypotheses
+        X[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+        X[:3, 3] = c - X[:3, :3] @ c
+        keep = _within_reach(ICPResult(X, 0.001, 1, 0, 0.0, np.zeros(0), True), mug, dst)
+        assert keep[:len(mug)].all() and not keep[len(mug):].any()

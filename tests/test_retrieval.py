@@ -172,3 +172,24 @@ def test_a_line_of_parts_is_placed_by_its_part_nearest_the_demonstration():
     live = BlobDescriptor(np.zeros((2, 4)), live_shape, nearest=(footprint, footprint))
     prox = _proximity(live.shape, demo_shape, 0.12, live.nearest)
     assert prox[0, 0] > 0.99 and prox[1, 0] < 0.4
+
+
+def test_a_domino_line_among_two_distractors_is_the_task():
+    """A domino line moved 5 cm (its first domino) between a mug and a jenga block that each
+    stand 13-14 cm from their own demonstrations' places (a scene of our own): the mug looks
+    more like its demonstration than the line seen whole looks like its close-up, and with the
+    similarity as it is and an 18 cm proximity it won; the task meant is the line."""
+    from litebot import LiteBot, preset
+    from litebot.scenes import parse_trial
+    from litebot.sim import World
+
+    corpus = load_corpus("data/demos")
+    trial = parse_trial({"id": "domino-among", "task": "domino", "objects": [
+        {"name": "domino", "position": [0.47, -0.04, 0.455], "euler": [0, 0, -1.0]}],
+        "distractors": [{"name": "mug", "position": [0.63, 0.01, 0.45]},
+                        {"name": "jenga", "position": [0.40, -0.23, 0.45], "euler": [0, 0, 0.5]}]})
+    with World.from_trial(trial, image_size=512, segmentation=False) as world:
+        world.move_to(LiteBot(corpus, preset("default")).look_pose())
+        live = world.capture()
+    assert retrieve(corpus, live).best == "domino"
+    assert retrieve(corpus, live, near_m=0.18, appearance_power=1.0).best == "mug"
