@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from litebot.camera import project_points
 from litebot.foreground import Foreground, foreground_from_depth
@@ -139,6 +140,10 @@ class EstimateConfig:
         After the decision, the live points farther than this from every demonstration point
         moved by the estimate are dropped and ICP refines once more (metres): a distractor or
         clutter touching the object shares its cluster and pulls the fit. None skips it.
+    redecide_share : float
+        When fewer than this share of a one-part object's live points lie within its reach of
+        where the fit put it, another object shares its cluster: the fit is decided again on
+        the points within reach (:func:`_within_reach`).
     prefer_prior_m : float
         The ICP fan's hypotheses within this coarse RMS of the best count as equally good, and
         of them the one nearest the caller's ``prior`` wins (:func:`litebot.icp.icp`): the
@@ -220,6 +225,7 @@ class EstimateConfig:
     cluster_m: float = 0.05
     part_m: float = 0.01
     near_m: float | None = 0.01
+    redecide_share: float = 0.8
     prefer_prior_m: float = 0.0003
     shape_pick: bool = True
     covisible: bool = True
@@ -516,11 +522,12 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
     score = []
     for i, n in zip(ids, counts):
         d = np.linalg.norm(cloud.uv[cloud.label == i].mean(axis=0) - centre) / np.linalg.norm(centre)
-        if like is not None:
-            # log-ratios of height and extents: a distractor twice the object's size scores
-            # e^-0.7; a speck of a few points (depth noise above the table margin) scores 0
+        if like is not None and n < 10:
+            n = 0.0  # a speck of a few points (depth noise above the table margin) is no object
+        elif like is not None:
+            # log-ratios of height and extents: a distractor twice the object's size scores e^-0.7
             ratio = np.log(np.maximum(_shape(cloud, cloud.label == i), 1e-3) / np.maximum(like, 1e-3))
-            n = float(np.exp(-np.abs(ratio).sum())) if n >= 10 else 0.0
+            n = float(np.exp(-np.abs(ratio).sum()))
         score.append(n / (1.0 + 4.0 * d * d))
     return cloud.label == ids[int(np.argmax(score))]
 
@@ -652,17 +659,11 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
     return again if again else res
 
 
-#: when fewer than this share of the live points lie near the fit, the fit is decided again on them
-NEAR_REDECIDE = 0.8
-
-
 def _near_points(res, src, dst, config) -> np.ndarray | None:
     """Which live points lie within ``config.near_m`` of the demonstration points moved by
     ``res``; None when that cannot be asked (no fit, no ``near_m``, too few points)."""
     if not res or config.near_m is None or len(dst) < 10:
         return None
-    from scipy.spatial import cKDTree
-
     dist, _ = cKDTree(_transform(res.X, src)).query(dst, distance_upper_bound=config.near_m)
     keep = np.isfinite(dist)
     return keep if keep.sum() >= 10 else None
@@ -800,8 +801,9 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     return out
 
 
-def _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config):
-    """The best slid placement of a repeated object, judged as it is; None when none convinces.
+def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
+    """The best of the slid placements ``slides`` of a repeated object, judged as they are:
+    ``(fit, free-space share)``, or None when none convinces.
 
     The demonstration's close view of a domino line sees the first domino's top and the second
     one's face; a live view a period off sees a top and a face too, further along, so a fit
@@ -814,10 +816,8 @@ def _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config):
     need_share, need_visible, need_near = config.slide_evidence
     if share <= need_share or len(dst) < 10:
         return None
-    from scipy.spatial import cKDTree
-
-    tree, best = cKDTree(dst), None
-    for X in _slide_hypotheses(chosen.X, dst, config.slide_m):
+    tree, best, best_key = cKDTree(dst), None, None
+    for X in slides:
         moved = _transform(X, src)
         seen = _visible(moved, obs_live, config.border_px)
         if seen.mean() < need_visible:
@@ -827,10 +827,10 @@ def _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config):
         if near < need_near:
             continue
         s = free_space_share(X, src, dst, obs_live, obs_demo, config.free_space_m)
-        if s <= config.free_space_share and (best is None or (s, -near) < best[:2]):
+        if s <= config.free_space_share and (best_key is None or (s, -near) < best_key):
             rms = float(np.sqrt(np.mean(np.sort(dist)[:max(1, int(config.icp_trim * len(dist)))] ** 2)))
-            best = (s, -near, ICPResult(X, rms, 0, 0, 0.0, np.zeros(0), True))
-    return None if best is None else best
+            best, best_key = (ICPResult(X, rms, 0, 0, 0.0, np.zeros(0), True), s), (s, -near)
+    return best
 
 
 def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
@@ -844,8 +844,8 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
     residuals["free_space"] = share
     if share <= config.free_space_share:
         return chosen, decided
-    hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config)
-    hyps += _slide_hypotheses(chosen.X, dst, config.slide_m)
+    slides = _slide_hypotheses(chosen.X, dst, config.slide_m)
+    hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config) + slides
     counts["hypotheses"] = len(hyps)
     best, best_share = chosen, share
     for X in hyps:
@@ -858,10 +858,10 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         if s < best_share - config.free_space_share and s < 0.5 * best_share:
             best, best_share = fit, s
     if best is chosen and repeated:
-        slid = _judge_slides(chosen, share, src, dst, obs_live, obs_demo, config)
+        slid = _judge_slides(slides, share, src, dst, obs_live, obs_demo, config)
         if slid is not None:
-            residuals["free_space"] = slid[0]
-            return slid[2], "slid"
+            fit, residuals["free_space"] = slid
+            return fit, "slid"
     if best is chosen:
         return chosen, decided
     residuals["free_space"] = best_share
@@ -965,7 +965,7 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
     # (a line of parts reaches beyond what its demonstration's view saw of it: not for it)
     near = _within_reach(chosen, src, dst) if demo.parts == 1 else None
-    if near is not None and near.mean() < NEAR_REDECIDE:
+    if near is not None and near.mean() < config.redecide_share:
         # another object shares the cluster (a distractor touching it in the image): decide
         # again on the live points within the object's reach of where the fit put its centre;
         # the mug's handle is then not outweighed by it, wherever the first fit turned it

@@ -25,6 +25,9 @@ from typing import Dict, Tuple
 
 import numpy as np
 
+from .rotations import (axis_angle_to_quat, euler_xyz_to_quat, quat_multiply, quat_rotate_vector,
+                        quat_to_euler_xyz)
+
 OBJECT_NAMES = ("lego", "mug", "ball", "jenga", "domino")
 TASK_NAMES = OBJECT_NAMES  # each task is named after the object it manipulates
 #: Objects with no demonstration, for clutter: pybullet_data's duck, teddy, 5 cm cube and 6 cm
@@ -342,7 +345,6 @@ def _gap(point, spec: ObjectSpec) -> float:
 def _tipped_euler(rng, yaw: float) -> tuple:
     """Euler xyz of a turn by ``yaw`` about z followed by a tip of up to TIP_RAD about a
     horizontal axis drawn uniformly."""
-    from .rotations import axis_angle_to_quat, quat_multiply, quat_to_euler_xyz
     azimuth = rng.uniform(-math.pi, math.pi)
     tip = axis_angle_to_quat([math.cos(azimuth), math.sin(azimuth), 0.0], rng.uniform(0.0, TIP_RAD))
     turn = axis_angle_to_quat([0.0, 0.0, 1.0], yaw)
@@ -418,7 +420,6 @@ def _draw_trial(rng, trial_id: str, demo: Trial, demo_scenes: Dict[str, Trial],
 
 def _tilt(euler) -> float:
     """The angle between the object's z axis and the world's (radians) for Euler xyz angles."""
-    from .rotations import euler_xyz_to_quat, quat_rotate_vector
     z = quat_rotate_vector(euler_xyz_to_quat(euler), [0.0, 0.0, 1.0])
     return math.acos(max(-1.0, min(1.0, float(z[2]))))
 
