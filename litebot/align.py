@@ -488,6 +488,7 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
     features = demo_features if demo_features is not None else prepare_demo(obs_demo, estimate_config)
     X_start = np.asarray(robot.ee_pose(), dtype=float)
     iterations, searched = [], []
+    clipped = []  # whether the step after each iteration was cut short by max_step_m / _deg
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
     seconds = OrderedDict()
     live = _capture(robot, seconds)
@@ -523,6 +524,7 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
             X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
             X_target = X_motion @ X_WE_demo
             X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
+            clipped.append(not np.allclose(X_next, X_target))
             asked_m = float(np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]))
             done = ((err < config.threshold_mm and asked_m < config.settled_m)
                     or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
@@ -551,7 +553,10 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
         if unreachable:
             reason = f"stopped at iteration {i}: the step was refused ({unreachable})"
             break
-        if config.loop == "closed" and len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3]:
+        # (an error that grows while the arm is still on its way, after a step cut short,
+        # is no divergence: the mug's handle found on the other side asks for a half turn)
+        if (config.loop == "closed" and len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3]
+                and not any(clipped[-3:-1])):
             best = iterations[int(np.argmin(errs))]
             seconds = OrderedDict()
             _move(robot, best.X_WE, config.move_steps, seconds)

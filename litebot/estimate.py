@@ -183,6 +183,18 @@ class EstimateConfig:
         repeated parts (the dominoes, 4 cm apart) and ICP alike settle one period off; the
         matches then propose only slid placements too, so the shifts are tried directly. An
         empty tuple turns them off.
+    turn_deg : tuple of float
+        Further hypotheses for an object of one part: the chosen fit turned about the vertical
+        through the live points' centroid by each of these angles (degrees), refined by ICP.
+        A body of revolution seen from the same place relative to it gives the same partial
+        cloud, so a mug fitted with its handle on the wrong side fits its body *tighter* than
+        the true pose does (measured: 0.5 mm against 3.9 mm trimmed RMS, 92 % against 55 % of
+        points within 4 mm), and its keypoints, on a rim that looks the same turned, agree.
+        Only free space tells: the wrong handle stands where the live camera saw table
+        (6-10 % of the points, against 1-2 % for the true pose). Empty turns them off.
+    turn_share : float
+        A turned hypothesis replaces the chosen fit when its free-space share is at most this
+        and at most half the chosen fit's, whatever its RMS (see ``turn_deg``).
     slide_evidence : tuple of 3 floats
         For an object of several parts, a slid placement is also judged as it is, without ICP
         (see :func:`_judge_slides`): it replaces a fit contradicting more than ``[0]`` of the
@@ -237,6 +249,8 @@ class EstimateConfig:
     hypotheses: int = 4
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
+    turn_deg: tuple = tuple(range(30, 360, 30))
+    turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     seed: int = 0
 
@@ -801,6 +815,36 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     return out
 
 
+def _turn_hypotheses(X: np.ndarray, dst: np.ndarray, angles_deg) -> list:
+    """``X`` turned on the table about the vertical through the live points' centroid by each
+    of ``angles_deg`` (degrees)."""
+    if not angles_deg or len(dst) < 10:
+        return []
+    c = dst.mean(axis=0)
+    out = []
+    for a in np.radians(np.asarray(angles_deg, float)):
+        T = np.eye(4)
+        T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+        T[:3, 3] = c - T[:3, :3] @ c
+        out.append(T @ X)
+    return out
+
+
+def _judge_turns(turns, share, src, dst, obs_live, obs_demo, config):
+    """The turned hypothesis (refined by ICP) that contradicts the captures least, when that is
+    at most ``config.turn_share`` and half of ``share``, the chosen fit's: ``(fit, share)``, or
+    None. RMS is no judge here (see ``EstimateConfig.turn_deg``)."""
+    best, best_share = None, min(config.turn_share, 0.5 * share)
+    for X in turns:
+        fit = _refine_covisible(_icp(src, dst, X, 1, config), src, dst, obs_live, obs_demo, config)
+        if not fit:
+            continue
+        s = free_space_share(fit.X, src, dst, obs_live, obs_demo, config.free_space_m)
+        if s <= best_share:
+            best, best_share = fit, s
+    return None if best is None else (best, best_share)
+
+
 def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
     """The best of the slid placements ``slides`` of a repeated object, judged as they are:
     ``(fit, free-space share)``, or None when none convinces.
@@ -862,6 +906,12 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         if slid is not None:
             fit, residuals["free_space"] = slid
             return fit, "slid"
+    if best is chosen and not repeated:
+        turned = _judge_turns(_turn_hypotheses(chosen.X, dst, config.turn_deg), share, src, dst,
+                              obs_live, obs_demo, config)
+        if turned is not None:
+            fit, residuals["free_space"] = turned
+            return fit, "turned"
     if best is chosen:
         return chosen, decided
     residuals["free_space"] = best_share
