@@ -203,3 +203,36 @@ def test_noisy_depth_stops_the_loop_where_estimate_and_view_agree(monkeypatch):
         result = A.align(arm, demo, AlignConfig(max_iterations=3), EstimateConfig(), features)
         assert result.converged is converged and len(result.iterations) == captures
         assert not converged or "asking for under 2 mm" in result.reason
+
+
+def test_an_error_growing_on_the_way_through_a_half_turn_is_not_divergence(monkeypatch):
+    """The mug's handle found on the other side asks for a half turn, which ``max_step_deg``
+    cuts in two: the view error grows while the arm is on its way (blind to the handle, it was
+    small at the wrong yaw). Only growth after full steps stops the loop as diverged."""
+    from types import SimpleNamespace
+
+    import litebot.align as A
+    from litebot.rotations import axis_angle_to_quat, quat_to_matrix
+
+    demo = SimpleNamespace(context=SimpleNamespace(X_WE=np.eye(4), X_WC=np.eye(4)))
+    features = SimpleNamespace(cloud=SimpleNamespace(p_W=np.zeros((10, 3))))
+    X_goal = np.eye(4)
+    X_goal[:3, :3] = quat_to_matrix(axis_angle_to_quat([0.0, 0.0, 1.0], np.radians(170.0)))
+
+    class Estimate(SimpleNamespace):
+        def __bool__(self):
+            return True
+
+    def estimate(obs_demo, live, config, features, prior=None):
+        return Estimate(X_motion=X_goal.copy(), counts={}, seconds={}, decided="turned",
+                        foreground=None, matches=None, alignment=None)
+
+    errors = iter([10.0, 14.0, 28.0, 0.5])  # the last after the second half of the turn
+
+    arm = _Arm(x_max=1.0)
+    arm.capture = lambda: SimpleNamespace(X_WE=arm.ee_pose())
+    monkeypatch.setattr(A, "_estimate", estimate)
+    monkeypatch.setattr(A, "view_error_mm", lambda *a, **k: next(errors))
+    result = A.align(arm, demo, AlignConfig(max_step_deg=60.0), EstimateConfig(), features)
+    assert result.converged, result.reason
+    assert np.allclose(result.X_WE_final, X_goal)

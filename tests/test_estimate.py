@@ -293,3 +293,27 @@ def test_within_reach_keeps_the_handle_wherever_the_fit_turned_it():
         X[:3, 3] = c - X[:3, :3] @ c
         keep = _within_reach(ICPResult(X, 0.001, 1, 0, 0.0, np.zeros(0), True), mug, dst)
         assert keep[:len(mug)].all() and not keep[len(mug):].any()
+
+
+def test_a_mug_fitted_with_its_handle_on_the_wrong_side_is_turned_by_free_space():
+    """A mug moved 3 cm and turned 80 deg (a scene of our own, in no suite): seen from where
+    the demonstration saw it under a wrong yaw, its body fits tighter than at the true pose and
+    the rim's keypoints agree, so ICP and keypoints keep the handle on the wrong side and the
+    grasp misses. The turned hypotheses, judged on free space, find the handle."""
+    from dataclasses import replace
+
+    from litebot import LiteBot, load_corpus, preset
+    from litebot.sim import World
+
+    trial = parse_trial({"id": "mug-turned", "task": "mug", "objects": [
+        {"name": "mug", "position": [0.46, -0.03, 0.45], "euler": [0.0, 0.0, 1.4]}]})
+    corpus = load_corpus("data/demos")
+    outcomes = {}
+    for label, turns in (("off", ()), ("on", EstimateConfig().turn_deg)):
+        config = preset("default")
+        config = config.replace(estimate=replace(config.estimate, turn_deg=turns))
+        with World.from_trial(trial, image_size=512) as world:
+            result = LiteBot(corpus, config).run(world, demo="mug")
+            outcomes[label] = (world.check("mug"), [it.decided for it in result.align.iterations])
+    assert not outcomes["off"][0], outcomes["off"]
+    assert outcomes["on"][0] and "turned" in outcomes["on"][1], outcomes["on"]
