@@ -50,7 +50,7 @@ from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_mot
 from .foreground import Foreground
 from .lifting import lift_matches
 from .robot import MoveRefused, Observation, Robot, check_reach
-from .rotations import matrix_to_quat, pose_to_matrix, quat_slerp
+from .rotations import matrix_to_quat, planar_motion, pose_to_matrix, quat_slerp
 
 LOOPS = ("closed", "thesis")
 
@@ -250,20 +250,6 @@ def clipped_step(X_from: np.ndarray, X_to: np.ndarray, max_step_m: float,
         return np.array(X_to, dtype=float)
     q = quat_slerp(matrix_to_quat(X_from[:3, :3]), matrix_to_quat(X_to[:3, :3]), s)
     return pose_to_matrix((1 - s) * X_from[:3, 3] + s * X_to[:3, 3], q)
-
-
-def planar_motion(X_motion: np.ndarray, p_W: np.ndarray | None = None) -> np.ndarray:
-    """The nearest motion turning only about the world vertical, shape (4, 4): the yaw of
-    ``X_motion``'s rotation, and the translation that still takes the centroid of ``p_W`` (demo
-    object points, metres; the origin when None) where ``X_motion`` takes it."""
-    R = X_motion[:3, :3]
-    yaw = np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.eye(4)
-    out[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    centre = np.zeros(3) if p_W is None or len(p_W) == 0 else np.mean(p_W, axis=0)
-    out[:3, 3] = R @ centre + X_motion[:3, 3] - out[:3, :3] @ centre
-    return out
 
 
 def _to_frame(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:

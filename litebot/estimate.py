@@ -541,6 +541,11 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
         elif like is not None:
             # log-ratios of height and extents: a distractor twice the object's size scores e^-0.7
             ratio = np.log(np.maximum(_shape(cloud, cloud.label == i), 1e-3) / np.maximum(like, 1e-3))
+            uv = cloud.uv[cloud.label == i]
+            if (uv.min(axis=0) < 3).any() or (uv.max(axis=0) > centre * 2 - 3).any():
+                # cut by the image border (the first dominoes of a line moved half out of view):
+                # its extents are only lower bounds, so being smaller costs nothing
+                ratio[1:] = np.maximum(ratio[1:], 0.0)
             n = float(np.exp(-np.abs(ratio).sum()))
         score.append(n / (1.0 + 4.0 * d * d))
     return cloud.label == ids[int(np.argmax(score))]
@@ -815,17 +820,16 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     return out
 
 
-def _turn_hypotheses(X: np.ndarray, dst: np.ndarray, angles_deg) -> list:
-    """``X`` turned on the table about the vertical through the live points' centroid by each
-    of ``angles_deg`` (degrees)."""
-    if not angles_deg or len(dst) < 10:
+def _turn_hypotheses(X: np.ndarray, centre: np.ndarray, angles_deg) -> list:
+    """``X`` turned on the table about the vertical through ``centre`` (a point, metres) by
+    each of ``angles_deg`` (degrees)."""
+    if not angles_deg:
         return []
-    c = dst.mean(axis=0)
     out = []
     for a in np.radians(np.asarray(angles_deg, float)):
         T = np.eye(4)
         T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-        T[:3, 3] = c - T[:3, :3] @ c
+        T[:3, 3] = centre - T[:3, :3] @ centre
         out.append(T @ X)
     return out
 
@@ -843,6 +847,68 @@ def _judge_turns(turns, share, src, dst, obs_live, obs_demo, config):
         if s <= best_share:
             best, best_share = fit, s
     return None if best is None else (best, best_share)
+
+
+def _part_centres(p: np.ndarray, part_m: float, min_share: float = 0.02) -> np.ndarray:
+    """Centroids of the parts of the points ``p`` (N, 3): points within ``part_m`` of each other
+    on the table join one part; parts with fewer than ``min_share`` of the points are specks.
+    Returns an ndarray of shape (P, 3), largest part first."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(p) < 3:
+        return np.zeros((0, 3))
+    p = p[::max(1, len(p) // 400)]  # a few hundred points find the parts; all of them, slowly
+    pairs = cKDTree(p[:, :2]).query_pairs(part_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p), len(p)))
+    n, label = connected_components(graph, directed=False)
+    sizes = np.bincount(label, minlength=n)
+    keep = [k for k in np.argsort(-sizes, kind="stable") if sizes[k] >= min_share * len(p)]
+    return np.array([p[label == k].mean(axis=0) for k in keep]).reshape(-1, 3)
+
+
+def _line_axis(centres: np.ndarray) -> np.ndarray | None:
+    """Unit direction on the table of the line through ``centres`` (P, 3); None for fewer than 2."""
+    if len(centres) < 2:
+        return None
+    xy = centres[:, :2] - centres[:, :2].mean(axis=0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    return vecs[:, -1]
+
+
+def _line_hypotheses(src: np.ndarray, dst: np.ndarray, part_m: float,
+                     prior: np.ndarray | None = None) -> list:
+    """Placements of a line of identical parts: the demonstration's line turned onto the live
+    line's direction (either way along it), with its first part on each live part in turn.
+
+    Keypoints and ICP settle a domino line anywhere along it, and sometimes end for end or
+    upside down (a thin box fits itself so); ICP from the true placement drifts off it too,
+    between two partial views. These are built from the parts alone, for the free-space
+    judge (:func:`_judge_slides`); motions about the vertical only, the table being shared.
+
+    With a ``prior`` (the motion the arm has made so far), only the direction nearer its yaw is
+    tried: when the line's far end is out of view, the line end for end contradicts nothing
+    either."""
+    c_s, c_d = _part_centres(src, part_m), _part_centres(dst, part_m)
+    a_s, a_d = _line_axis(c_s), _line_axis(c_d)
+    if a_s is None or a_d is None:
+        return []
+    first = c_s[np.argmin(c_s[:, :2] @ a_s)]  # the demonstration's line, from one end
+    base = np.arctan2(a_d[1], a_d[0]) - np.arctan2(a_s[1], a_s[0])
+    yaws = [base, base + np.pi]
+    if prior is not None:
+        turn = np.arctan2(prior[1, 0] - prior[0, 1], prior[0, 0] + prior[1, 1])
+        yaws = [min(yaws, key=lambda a: abs(np.angle(np.exp(1j * (a - turn)))))]
+    out = []
+    for yaw in yaws:
+        c, s = np.cos(yaw), np.sin(yaw)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        for target in c_d:
+            X = np.eye(4)
+            X[:3, :3] = R
+            X[:2, 3] = target[:2] - (R @ first)[:2]
+            out.append(X)
+    return out
 
 
 def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
@@ -878,7 +944,7 @@ def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
 
 
 def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
-                  config: EstimateConfig, counts, residuals, repeated: bool = False):
+                  config: EstimateConfig, counts, residuals, repeated: bool = False, prior=None):
     """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
     hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS;
     one replaces ``chosen`` only when it at least halves the share."""
@@ -889,6 +955,7 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
     if share <= config.free_space_share:
         return chosen, decided
     slides = _slide_hypotheses(chosen.X, dst, config.slide_m)
+    lines = _line_hypotheses(src, dst, config.part_m, prior) if repeated else []
     hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config) + slides
     counts["hypotheses"] = len(hyps)
     best, best_share = chosen, share
@@ -901,14 +968,16 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         # only tell, fits its own silhouette about as well and may shave off a few per cent)
         if s < best_share - config.free_space_share and s < 0.5 * best_share:
             best, best_share = fit, s
-    if best is chosen and repeated:
-        slid = _judge_slides(slides, share, src, dst, obs_live, obs_demo, config)
+    if repeated and best_share > config.free_space_share:
+        # (a hypothesis that only lessens the contradiction is no answer for a line: its true
+        # placement fits looser than a slid one, so ICP's RMS would never let it compete)
+        slid = _judge_slides(slides + lines, share, src, dst, obs_live, obs_demo, config)
         if slid is not None:
             fit, residuals["free_space"] = slid
             return fit, "slid"
     if best is chosen and not repeated:
-        turned = _judge_turns(_turn_hypotheses(chosen.X, dst, config.turn_deg), share, src, dst,
-                              obs_live, obs_demo, config)
+        turns = _turn_hypotheses(chosen.X, dst.mean(axis=0), config.turn_deg) if len(dst) >= 10 else []
+        turned = _judge_turns(turns, share, src, dst, obs_live, obs_demo, config)
         if turned is not None:
             fit, residuals["free_space"] = turned
             return fit, "turned"
@@ -1027,7 +1096,7 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     t0 = time.perf_counter()
     chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,
                                     fg_live, demo.foreground, config, counts, residuals,
-                                    repeated=demo.parts > 1)
+                                    repeated=demo.parts > 1, prior=prior)
     if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest
         chosen = _refine_near(chosen, src, dst, config)
     seconds["free_space"] = time.perf_counter() - t0

@@ -341,7 +341,7 @@ def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m, nearest=None) 
 
 def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray,
                      owner: np.ndarray, n_demos: int, near_m=NEAR_M,
-                     appearance_power: float = APPEARANCE_POWER) -> np.ndarray:
+                     appearance_power: float = APPEARANCE_POWER, return_blobs: bool = False):
     """Best-pair similarity of each demonstration from stacked blob descriptors.
 
     Parameters
@@ -359,24 +359,36 @@ def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray
     appearance_power : float
         The appearance similarity enters to this power (:data:`APPEARANCE_POWER`; 1: as it is).
 
+    return_blobs : bool
+        Also return, for each demonstration, the live blob of its best pair (-1 for none).
+
     Returns
     -------
     ndarray of shape (n_demos,)
         ``max over pairs of salience(live blob) * proximity * exp(-distance) ** APPEARANCE_POWER``; 0 for a
         demonstration without blobs, or when the live view has none.
+    ndarray of shape (n_demos,), int
+        Only with ``return_blobs``: the live blob each demonstration's score comes from.
     """
     out = np.zeros(n_demos)
+    which = np.full(n_demos, -1)
     if len(live) == 0 or len(colour) == 0:
-        return out
+        return (out, which) if return_blobs else out
     # the look says what a blob is, where it stands which task is meant: the square root keeps
     # a distractor that looks more like its own demonstration than the task object looks like
     # its own (a domino line seen whole against the close view of its first dominoes) from
     # outscoring a task object that stands where its demonstration had it
     sim = np.exp(-_pair_distance(live.colour, live.shape, colour, shape)) ** appearance_power
     sim = sim * _proximity(live.shape, shape, near_m, live.nearest)
-    best = (sim * _salience(live.shape)[:, None]).max(axis=0)
+    pair = sim * _salience(live.shape)[:, None]                      # (live blobs, demo blobs)
+    best = pair.max(axis=0)
     np.maximum.at(out, owner, best)
-    return out
+    if not return_blobs:
+        return out
+    for j in np.argsort(best, kind="stable"):  # ascending: each demo ends on its best blob
+        which[owner[j]] = int(np.argmax(pair[:, j]))
+    which[out <= 0] = -1
+    return out, which
 
 
 # -- ORB re-rank -----------------------------------------------------------------------------
@@ -607,7 +619,8 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
     method : {"classical", "dino"}
     **options
         classical: ``top_k`` (3) demonstrations re-ranked by ORB/GMS, ``rerank`` (True),
-        ``rerank_weight`` (0.3), ``near_m`` (:data:`NEAR_M`), ``appearance_power``
+        ``rerank_weight`` (0.3), ``rerank_same_blob`` (True: only demonstrations whose best
+        pair is the leader's live blob are re-ranked), ``near_m`` (:data:`NEAR_M`), ``appearance_power``
         (:data:`APPEARANCE_POWER`), ``cluster_m``, ``min_area_m2``, ``margin_m`` (see
         :func:`describe_blobs`). dino: ``vit_weights`` (path of a DINO checkpoint),
         ``arch`` ("vit_base8" unless the file says), ``threads``. Both: ``write_cache`` (True).
@@ -671,8 +684,10 @@ def _classical(live, entries, seconds, options):
     seconds["live_blobs"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     colour, shape, owner = stack_entries(entries)
-    short = shortlist_scores(blobs, colour, shape, owner, len(entries), options.get("near_m", NEAR_M),
-                             options.get("appearance_power", APPEARANCE_POWER))
+    short, which = shortlist_scores(blobs, colour, shape, owner, len(entries),
+                                    options.get("near_m", NEAR_M),
+                                    options.get("appearance_power", APPEARANCE_POWER),
+                                    return_blobs=True)
     seconds["shortlist"] = time.perf_counter() - t0
     detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {}}
     if not options.get("rerank", True) or len(blobs) == 0:
@@ -681,6 +696,13 @@ def _classical(live, entries, seconds, options):
     beta = float(options.get("rerank_weight", 0.3))
     k = min(int(options.get("top_k", 3)), len(entries))
     top = np.argsort(-short, kind="stable")[:k]
+    if options.get("rerank_same_blob", True):
+        # ORB + GMS tell what a blob is, not which of several objects is meant (that is where
+        # they stand): only demonstrations whose best pair is the leader's live blob compete.
+        # Otherwise a textured distractor near its own place (the lego, 18 matches) outvotes
+        # the plain jenga block that stands where the jenga was shown (0 matches from afar).
+        top = top[which[top] == which[top[0]]]
+    detail["rerank_blob"] = int(which[top[0]]) if len(top) else -1
     uv_l, d_l = _orb(live)
     scores = (1.0 - beta) * short
     for i in top:

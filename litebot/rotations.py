@@ -902,3 +902,17 @@ def invert_pose(X):
     X_inv[..., :3, 3] = -(R_T @ X[..., :3, 3, None])[..., 0]
     X_inv[..., 3, 3] = 1.0
     return X_inv
+
+
+def planar_motion(X_motion: np.ndarray, p_W: np.ndarray | None = None) -> np.ndarray:
+    """The nearest motion turning only about the world vertical, shape (4, 4): the yaw of
+    ``X_motion``'s rotation, and the translation that still takes the centroid of ``p_W`` (demo
+    object points, metres; the origin when None) where ``X_motion`` takes it."""
+    R = X_motion[:3, :3]
+    yaw = np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.eye(4)
+    out[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    centre = np.zeros(3) if p_W is None or len(p_W) == 0 else np.mean(p_W, axis=0)
+    out[:3, 3] = R @ centre + X_motion[:3, 3] - out[:3, :3] @ centre
+    return out
