@@ -516,11 +516,22 @@ def _shape(cloud: ObjectCloud, keep: np.ndarray) -> np.ndarray:
     return np.array([height, extents[1], extents[0]])
 
 
+def _colour(cloud: ObjectCloud, keep: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    """The colour histogram (:func:`litebot.retrieval.colour_histogram`) of the points ``keep``."""
+    from litebot.retrieval import colour_histogram
+
+    uv = cloud.uv[keep].astype(int)
+    return colour_histogram(rgb[uv[:, 1], uv[:, 0]])
+
+
 def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
-                 like: np.ndarray | None = None) -> np.ndarray:
+                 like: np.ndarray | None = None, like_colour: np.ndarray | None = None,
+                 rgb: np.ndarray | None = None) -> np.ndarray:
     """Points of the object of interest: the cluster holding most keypoint inliers, else the
     cluster most like ``like`` (the demonstration object's :func:`_shape`; when None, the
-    largest), discounted by its distance from the image centre."""
+    largest) and, given ``like_colour`` and the capture's ``rgb``, like its colour (a ball
+    beside a domino line half out of view is as tall, and nearer the centre), discounted by its
+    distance from the image centre."""
     if len(cloud.label) == 0:
         return np.zeros(0, bool)
     if uv_inliers is not None and len(uv_inliers) >= 3:
@@ -547,8 +558,35 @@ def _pick_object(cloud: ObjectCloud, uv_inliers: np.ndarray | None, shape,
                 # its extents are only lower bounds, so being smaller costs nothing
                 ratio[1:] = np.maximum(ratio[1:], 0.0)
             n = float(np.exp(-np.abs(ratio).sum()))
+            if like_colour is not None and rgb is not None:
+                hist = _colour(cloud, cloud.label == i, rgb)  # Hellinger distance, weighted as
+                n *= float(np.exp(-COLOUR_WEIGHT * np.sqrt(max(0.0, 1.0 - hist @ like_colour))))
         score.append(n / (1.0 + 4.0 * d * d))
     return cloud.label == ids[int(np.argmax(score))]
+
+
+def _alike_parts(keep: np.ndarray, fine: ObjectCloud, rgb: np.ndarray, height: float,
+                 colour: np.ndarray) -> np.ndarray:
+    """``keep`` (a cluster of a line of parts, joined at ``cluster_m``) without the parts of
+    ``fine`` (the same points clustered at ``part_m``) that look unlike the demonstration's
+    parts: colour histograms farther than 0.4 (Hellinger) or heights a factor 1.6 apart, the
+    rule :func:`litebot.retrieval.describe_blobs` joins parts by. A ball beside a domino line
+    whose first dominoes are half out of view joins the line's cluster in the image; this
+    takes it out. Returns ``keep`` unchanged when no part is alike."""
+    out = np.zeros_like(keep)
+    for i in np.unique(fine.label[keep]):
+        part = keep & (fine.label == i)
+        if part.sum() < 10:
+            continue
+        h = np.nanpercentile(fine.height[part], 95) if np.isfinite(fine.height[part]).any() else 0.0
+        d = np.sqrt(max(0.0, 1.0 - _colour(fine, part, rgb) @ colour))
+        if d < 0.4 and abs(np.log(max(h, 1e-3) / max(height, 1e-3))) < 0.47:
+            out |= part
+    return out if out.any() else keep
+
+
+#: weight of the colour histograms' Hellinger distance in :func:`_pick_object` (retrieval's)
+COLOUR_WEIGHT = 3.0
 
 
 def _visible(p_W: np.ndarray, obs, border: int) -> np.ndarray:
@@ -1074,8 +1112,14 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
     in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
     src = demo.cloud.p_W[in_demo]
-    like = _shape(demo.cloud, in_demo) if config.shape_pick and len(src) >= 10 else None
-    dst = cloud_live.p_W[_pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like)]
+    like = colour = None
+    if config.shape_pick and len(src) >= 10:
+        like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
+    picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
+    if demo.parts > 1 and like is not None:
+        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
+                              obs_live.rgb, like[0], colour)
+    dst = cloud_live.p_W[picked]
     seconds["cloud"] = time.perf_counter() - t0
     counts["points_demo"], counts["points_live"] = len(src), len(dst)
     t0 = time.perf_counter()

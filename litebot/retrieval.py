@@ -179,7 +179,10 @@ class BlobDescriptor:
         return len(self.colour)
 
 
-def _colour_hist(rgb_pixels: np.ndarray) -> np.ndarray:
+def colour_histogram(rgb_pixels: np.ndarray) -> np.ndarray:
+    """Square roots of the normalised hue-saturation histogram of ``rgb_pixels`` (N, 3) uint8,
+    grey pixels binned by value instead, shape (N_COLOUR,): the Hellinger distance of two is
+    ``sqrt(1 - a @ b)``."""
     hsv = cv2.cvtColor(rgb_pixels.reshape(-1, 1, 3), cv2.COLOR_RGB2HSV_FULL).reshape(-1, 3)
     h, s, v = hsv[:, 0] / 256.0, hsv[:, 1] / 255.0, hsv[:, 2] / 255.0
     grey = s < GREY_SAT
@@ -216,7 +219,7 @@ def _cluster(obs: Observation, mask: np.ndarray, height: np.ndarray, radius_px: 
         idx = order[starts[pid]:starts[pid + 1]]
         rgb = obs.rgb.reshape(-1, 3)[idx]
         hgt = float(np.nanpercentile(height.ravel()[idx], 95))
-        infos.append((len(idx), pid, int(flat_near[idx[0]]), _colour_hist(rgb), np.log(max(hgt, 1e-3))))
+        infos.append((len(idx), pid, int(flat_near[idx[0]]), colour_histogram(rgb), np.log(max(hgt, 1e-3))))
     for size, pid, cl, hist, lh in sorted(infos, key=lambda t: -t[0]):
         for g in groups:
             if g[0] == cl and np.sqrt(max(0.0, 1.0 - hist @ g[1])) < 0.4 and abs(lh - g[2]) < 0.47:
@@ -288,7 +291,7 @@ def describe_blobs(obs: Observation, cluster_m: float = 0.05, min_area_m2: float
         shapes.append([np.log(max(height, 1e-3)), np.log(float(np.median(part_areas))), elong,
                        np.log(len(part_areas)), truncated, (cols.mean() + 0.5) / w, (rows.mean() + 0.5) / h,
                        p_W[0], p_W[1]])
-        colours.append(_colour_hist(obs.rgb[rows, cols]))
+        colours.append(colour_histogram(obs.rgb[rows, cols]))
         keep[sel] = len(shapes)
     if not shapes:
         return empty
