@@ -357,7 +357,9 @@ class MotionEstimate:
         ``"keypoints"`` (the yaw came from the keypoint solve, perhaps refined by ICP), ``"icp"``
         (from the ICP yaw fan), ``"hypotheses"`` (the free-space check replaced that fit with a
         match or slide hypothesis, refined by ICP), ``"slid"`` (with a repeated object's slid
-        placement as it is, :func:`_judge_slides`) or ``""`` on failure.
+        placement or line hypothesis as it is, :func:`_judge_slides`, :func:`_line_hypotheses`),
+        ``"turned"`` (with a one-part object's fit turned about the vertical and refined by ICP,
+        :func:`_judge_turns`) or ``""`` on failure.
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float

@@ -317,3 +317,61 @@ def test_a_mug_fitted_with_its_handle_on_the_wrong_side_is_turned_by_free_space(
             outcomes[label] = (world.check("mug"), [it.decided for it in result.align.iterations])
     assert not outcomes["off"][0], outcomes["off"]
     assert outcomes["on"][0] and "turned" in outcomes["on"][1], outcomes["on"]
+
+
+def test_a_ball_beside_a_line_half_out_of_view_is_left_out_of_it():
+    """A domino line moved 8 cm and turned -63 deg with a ball 11 cm from it (a scene of our
+    own, in no suite): the first dominoes stand half out of the start pose's view, and in the
+    image the ball joins the line's cluster, so ICP fitted the line to the ball for eight
+    iterations. Keeping only the cluster's parts whose colour and height are like the
+    demonstration's leaves the dominoes."""
+    import litebot.estimate as E
+    from litebot import LiteBot, load_corpus, preset
+    from litebot.sim import World
+
+    trial = parse_trial({"id": "domino-ball", "task": "domino",
+                         "objects": [{"name": "domino", "position": [0.55, 0.03, 0.455],
+                                      "euler": [0.0, 0.0, -1.1]}],
+                         "distractors": [{"name": "ball", "position": [0.47, 0.10, 0.45]}]})
+    corpus = load_corpus("data/demos")
+    outcomes = {}
+    for label, alike in (("off", lambda keep, *a, **k: keep), ("on", E._alike_parts)):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(E, "_alike_parts", alike)
+            with World.from_trial(trial, image_size=512) as world:
+                LiteBot(corpus, preset("default")).run(world, demo="domino")
+                outcomes[label] = bool(world.check("domino"))
+    assert outcomes == {"off": False, "on": True}, outcomes
+
+
+def test_line_hypotheses_put_the_first_part_on_each_live_part():
+    """Two parts of a line seen by the demonstration, six of it live, turned 30 deg and moved:
+    one hypothesis is the true motion (the demonstration's first part on the live first), and
+    with a prior only the direction nearer its yaw is tried."""
+    from litebot.estimate import _line_hypotheses
+
+    rng = np.random.default_rng(4)
+
+    def line(n, X):
+        parts = [rng.uniform([-0.0035, -0.012, 0.0], [0.0035, 0.012, 0.05], (150, 3)) + [0.04 * k, 0, 0]
+                 for k in range(n)]
+        p = np.vstack(parts)
+        return p @ X[:3, :3].T + X[:3, 3]
+
+    X_demo = np.eye(4)
+    X_demo[:3, 3] = [0.5, 0.0, 0.0]
+    yaw = np.radians(30.0)
+    X_true = np.eye(4)
+    X_true[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    X_true[:3, 3] = [0.03, -0.05, 0.0]
+    src, dst = line(2, X_demo), line(6, X_true @ X_demo)
+    hyps = _line_hypotheses(src, dst, 0.01)
+    assert len(hyps) == 12  # two directions, six live parts
+    moved = lambda X: src @ X[:3, :3].T + X[:3, 3]
+    errors = [np.abs(moved(X) - moved(X_true)).max() for X in hyps]
+    # (within the judge's 5 mm: part centroids of a few hundred points, a yaw from two parts)
+    assert min(errors) < 0.005, min(errors)
+    one_way = _line_hypotheses(src, dst, 0.01, prior=np.eye(4))
+    assert len(one_way) == 6 and min(np.abs(moved(X) - moved(X_true)).max() for X in one_way) < 0.005
+    flipped = _line_hypotheses(src, dst, 0.01, prior=np.diag([-1.0, -1.0, 1.0, 1.0]))
+    assert min(np.abs(moved(X) - moved(X_true)).max() for X in flipped) > 0.05

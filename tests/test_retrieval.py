@@ -193,3 +193,28 @@ def test_a_domino_line_among_two_distractors_is_the_task():
         live = world.capture()
     assert retrieve(corpus, live).best == "domino"
     assert retrieve(corpus, live, near_m=0.18, appearance_power=1.0).best == "mug"
+
+
+def test_gms_does_not_let_a_textured_distractor_outvote_the_object_meant(corpus):
+    """A jenga block 7 cm from its demonstration's place and a lego 13 cm from its own (a scene
+    of our own, in no suite): the shortlist prefers the jenga, where it stands; ORB + GMS find
+    20 matches on the lego and none on the plain block seen from afar. Re-ranking every
+    shortlisted demonstration chose the lego; re-ranking only those whose best blob is the
+    leader's keeps the jenga."""
+    from litebot import LiteBot, preset
+    from litebot.scenes import parse_trial
+    from litebot.sim import World
+
+    spec = {"id": "jenga-rerank", "task": "jenga",
+            "objects": [{"name": "jenga", "position": [0.34, -0.14, 0.45], "euler": [0, 0, 0.6]}],
+            "distractors": [{"name": "lego", "position": [0.52, -0.10, 0.45], "euler": [0, 0, 0.3]}]}
+    with World.from_trial(parse_trial(spec), image_size=512) as world:
+        world.move_to(LiteBot(corpus, preset("default")).look_pose())
+        live = world.capture()
+    order = list(corpus.names)
+    every = retrieve(corpus, live, rerank_same_blob=False)
+    assert every.names[0] == "lego" and every.detail["gms"][order.index("lego")] > 0, every.names
+    same = retrieve(corpus, live)
+    assert same.names[0] == "jenga", (same.names, same.detail["gms"])
+    # the shortlist itself is the same: only the re-rank differs
+    assert np.allclose(every.detail["shortlist"], same.detail["shortlist"])
