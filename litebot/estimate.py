@@ -192,9 +192,6 @@ class EstimateConfig:
         points within 4 mm), and its keypoints, on a rim that looks the same turned, agree.
         Only free space tells: the wrong handle stands where the live camera saw table
         (6-10 % of the points, against 1-2 % for the true pose). Empty turns them off.
-    turn_refine : int or None
-        Only this many of the turned hypotheses, those contradicting the captures least as they
-        are, are refined by ICP and judged; None refines them all.
     turn_share : float
         A turned hypothesis replaces the chosen fit when its free-space share is at most this
         and at most half the chosen fit's, whatever its RMS (see ``turn_deg``).
@@ -253,7 +250,6 @@ class EstimateConfig:
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
     turn_deg: tuple = tuple(range(30, 360, 30))
-    turn_refine: int | None = 3
     turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     seed: int = 0
@@ -883,11 +879,6 @@ def _judge_turns(turns, share, src, dst, obs_live, obs_demo, config):
     at most ``config.turn_share`` and half of ``share``, the chosen fit's: ``(fit, share)``, or
     None. RMS is no judge here (see ``EstimateConfig.turn_deg``)."""
     best, best_share = None, min(config.turn_share, 0.5 * share)
-    if config.turn_refine is not None and len(turns) > config.turn_refine:
-        # ICP costs five times the free-space test: refine only the turns that, as they are,
-        # contradict the captures least
-        raw = [free_space_share(X, src, dst, obs_live, obs_demo, config.free_space_m) for X in turns]
-        turns = [turns[k] for k in np.argsort(raw, kind="stable")[:config.turn_refine]]
     for X in turns:
         fit = _refine_covisible(_icp(src, dst, X, 1, config), src, dst, obs_live, obs_demo, config)
         if not fit:
