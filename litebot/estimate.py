@@ -46,7 +46,7 @@ from scipy.spatial import cKDTree
 
 from litebot.camera import project_points
 from litebot.foreground import Foreground, foreground_from_depth
-from litebot.icp import ICPResult, icp
+from litebot.icp import ICPResult, icp, yaw_fan
 from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
 from litebot.keypoints import THESIS_ORB, Features, detect
 from litebot.lifting import lift_matches
@@ -178,20 +178,24 @@ class EstimateConfig:
         A hypothesis replaces the chosen fit when it contradicts the captures less and its ICP
         RMS is at most this much worse, metres.
     slide_m : tuple of float
-        Further hypotheses: the chosen fit slid along the live object's long axis on the table
-        by each of these offsets (metres, both ways), refined by ICP. Keypoints on identical
+        Further hypotheses for an object of several parts: the chosen fit slid along the live
+        object's long axis on the table by each of these offsets (metres, both ways), refined by
+        ICP. Keypoints on identical
         repeated parts (the dominoes, 4 cm apart) and ICP alike settle one period off; the
         matches then propose only slid placements too, so the shifts are tried directly. An
         empty tuple turns them off.
-    turn_deg : tuple of float
+    turn_deg : int
         Further hypotheses for an object of one part: the chosen fit turned about the vertical
-        through the live points' centroid by each of these angles (degrees), refined by ICP.
+        in this many equal steps (0 turns them off), refined by ICP (see ``turn_refine``).
         A body of revolution seen from the same place relative to it gives the same partial
         cloud, so a mug fitted with its handle on the wrong side fits its body *tighter* than
         the true pose does (measured: 0.5 mm against 3.9 mm trimmed RMS, 92 % against 55 % of
         points within 4 mm), and its keypoints, on a rim that looks the same turned, agree.
         Only free space tells: the wrong handle stands where the live camera saw table
-        (6-10 % of the points, against 1-2 % for the true pose). Empty turns them off.
+        (6-10 % of the points, against 1-2 % for the true pose).
+    turn_refine : int
+        The turns are refined together for a few iterations (as the ICP fan is); this many of
+        them, those then contradicting the captures least, are refined fully and judged.
     turn_share : float
         A turned hypothesis replaces the chosen fit when its free-space share is at most this
         and at most half the chosen fit's, whatever its RMS (see ``turn_deg``).
@@ -249,7 +253,8 @@ class EstimateConfig:
     hypotheses: int = 4
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
-    turn_deg: tuple = tuple(range(30, 360, 30))
+    turn_deg: int = 12
+    turn_refine: int = 3
     turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     seed: int = 0
@@ -860,27 +865,22 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     return out
 
 
-def _turn_hypotheses(X: np.ndarray, centre: np.ndarray, angles_deg) -> list:
-    """``X`` turned on the table about the vertical through ``centre`` (a point, metres) by
-    each of ``angles_deg`` (degrees)."""
-    if not angles_deg:
-        return []
-    out = []
-    for a in np.radians(np.asarray(angles_deg, float)):
-        T = np.eye(4)
-        T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-        T[:3, 3] = centre - T[:3, :3] @ centre
-        out.append(T @ X)
-    return out
-
-
-def _judge_turns(turns, share, src, dst, obs_live, obs_demo, config):
-    """The turned hypothesis (refined by ICP) that contradicts the captures least, when that is
-    at most ``config.turn_share`` and half of ``share``, the chosen fit's: ``(fit, share)``, or
-    None. RMS is no judge here (see ``EstimateConfig.turn_deg``)."""
+def _judge_turns(chosen, share, src, dst, obs_live, obs_demo, config):
+    """The chosen fit turned about the vertical (a coarse yaw fan of ``config.turn_deg``'s
+    steps, :func:`litebot.icp.yaw_fan`), the ``config.turn_refine`` turns contradicting the
+    captures least refined by ICP: the one contradicting them least wins when that is at most
+    ``config.turn_share`` and half of ``share``, the chosen fit's. ``(fit, share)``, or None.
+    RMS is no judge here (see ``EstimateConfig.turn_deg``)."""
+    if not config.turn_deg or len(dst) < 10 or len(src) < 10:
+        return None
+    fan, _ = yaw_fan(src, dst, chosen.X, n_yaw=config.turn_deg, trim=config.icp_trim,
+                     points=config.icp_coarse_points, iterations=config.icp_coarse_iterations,
+                     rng=config.seed)
+    raw = [free_space_share(X, src, dst, obs_live, obs_demo, config.free_space_m) for X in fan[1:]]
     best, best_share = None, min(config.turn_share, 0.5 * share)
-    for X in turns:
-        fit = _refine_covisible(_icp(src, dst, X, 1, config), src, dst, obs_live, obs_demo, config)
+    for k in np.argsort(raw, kind="stable")[:config.turn_refine]:
+        fit = _refine_covisible(_icp(src, dst, fan[1 + k], 1, config), src, dst, obs_live,
+                                obs_demo, config)
         if not fit:
             continue
         s = free_space_share(fit.X, src, dst, obs_live, obs_demo, config.free_space_m)
@@ -994,7 +994,8 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
     residuals["free_space"] = share
     if share <= config.free_space_share:
         return chosen, decided
-    slides = _slide_hypotheses(chosen.X, dst, config.slide_m)
+    # (a period to slide by belongs to a line of parts: the others are turned instead, below)
+    slides = _slide_hypotheses(chosen.X, dst, config.slide_m) if repeated else []
     lines = _line_hypotheses(src, dst, config.part_m, prior) if repeated else []
     hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config) + slides
     counts["hypotheses"] = len(hyps)
@@ -1016,8 +1017,7 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
             fit, residuals["free_space"] = slid
             return fit, "slid"
     if best is chosen and not repeated:
-        turns = _turn_hypotheses(chosen.X, dst.mean(axis=0), config.turn_deg) if len(dst) >= 10 else []
-        turned = _judge_turns(turns, share, src, dst, obs_live, obs_demo, config)
+        turned = _judge_turns(chosen, share, src, dst, obs_live, obs_demo, config)
         if turned is not None:
             fit, residuals["free_space"] = turned
             return fit, "turned"

@@ -274,3 +274,40 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     X = np.eye(4)
     X[:3, :3], X[:3, 3] = R[0], t[0]
     return ICPResult(X, float(rms[0]), its, best, float(yaws[best]), coarse_rms, converged)
+
+
+def yaw_fan(source: np.ndarray, target: np.ndarray, X_init: np.ndarray, n_yaw: int = 12,
+            trim: float = 0.9, points: int = 100, iterations: int = 5, rng=0):
+    """Every hypothesis of :func:`icp`'s coarse stage, not only the best: ``X_init`` turned by
+    ``2 pi k / n_yaw`` about world z through the source centroid, each refined together.
+
+    Parameters
+    ----------
+    source, target : ndarray of shape (N, 3) and (M, 3)
+        Points in one frame, metres (at least 3 a side).
+    X_init : ndarray of shape (4, 4)
+        Hypothesis 0.
+    n_yaw, trim, points, iterations, rng
+        As :func:`icp`'s ``n_yaw``, ``trim``, ``coarse_points``, ``coarse_iterations``, ``rng``.
+
+    Returns
+    -------
+    X : ndarray of shape (n_yaw, 4, 4)
+    rms : ndarray of shape (n_yaw,)
+        Trimmed RMS of each, metres.
+    """
+    source = np.asarray(source, float).reshape(-1, 3)
+    target = np.asarray(target, float).reshape(-1, 3)
+    rng = np.random.default_rng(rng)
+    sub = source if len(source) <= points else source[rng.choice(len(source), points, replace=False)]
+    cap = 10 * points  # the target, subsampled as icp's tree is
+    tgt = target if len(target) <= cap else target[rng.choice(len(target), cap, replace=False)]
+    c_s = source.mean(axis=0)
+    X_init = np.asarray(X_init, float)
+    Rk = axis_angle_matrix((0.0, 0.0, 1.0), 2 * np.pi * np.arange(n_yaw) / n_yaw)
+    R0 = X_init[:3, :3] @ Rk
+    t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
+    R, t, rms, _, _ = _iterate(_Target(cKDTree(tgt)), sub, R0, t0, iterations, trim, 1e-6)
+    X = np.tile(np.eye(4), (n_yaw, 1, 1))
+    X[:, :3, :3], X[:, :3, 3] = R, t
+    return X, rms

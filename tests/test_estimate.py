@@ -309,7 +309,7 @@ def test_a_mug_fitted_with_its_handle_on_the_wrong_side_is_turned_by_free_space(
         {"name": "mug", "position": [0.46, -0.03, 0.45], "euler": [0.0, 0.0, 1.4]}]})
     corpus = load_corpus("data/demos")
     outcomes = {}
-    for label, turns in (("off", ()), ("on", EstimateConfig().turn_deg)):
+    for label, turns in (("off", 0), ("on", EstimateConfig().turn_deg)):
         config = preset("default")
         config = config.replace(estimate=replace(config.estimate, turn_deg=turns))
         with World.from_trial(trial, image_size=512) as world:
