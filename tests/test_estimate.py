@@ -161,9 +161,12 @@ def test_motion_within_5mm_and_3deg_at_1024(scenes_1024, name):
 def test_domino_line_a_period_off_is_caught_by_free_space():
     """A line moved 8 cm and turned -31 deg (a scene of our own, in no suite), its first domino
     at the edge of the start pose's view: ICP and keypoints both settle two dominoes along and
-    the push leaves one standing; judging the slid placements by free space finds the line."""
+    the push leaves one standing; judging the slid placements by free space finds the line.
+    (Keeping only the line's cluster parts alike the demonstration's, :func:`_alike_parts`,
+    now finds it too: it is left out here, so that the test is about the slides.)"""
     from dataclasses import replace
 
+    import litebot.estimate as E
     from litebot import LiteBot, load_corpus, preset
     from litebot.sim import World
 
@@ -175,9 +178,11 @@ def test_domino_line_a_period_off_is_caught_by_free_space():
         config = preset("default")
         evidence = (need_share,) + EstimateConfig().slide_evidence[1:]
         config = config.replace(estimate=replace(config.estimate, slide_evidence=evidence))
-        with World.from_trial(trial, image_size=512) as world:
-            result = LiteBot(corpus, config).run(world, demo="domino")
-            outcomes[label] = (world.check("domino"), [it.decided for it in result.align.iterations])
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(E, "_alike_parts", lambda keep, *a, **k: keep)
+            with World.from_trial(trial, image_size=512) as world:
+                result = LiteBot(corpus, config).run(world, demo="domino")
+                outcomes[label] = (world.check("domino"), [it.decided for it in result.align.iterations])
     assert not outcomes["off"][0], outcomes["off"]
     assert outcomes["on"][0] and "slid" in outcomes["on"][1], outcomes["on"]
 
