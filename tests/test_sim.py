@@ -207,7 +207,7 @@ def test_one_egl_world_at_a_time():
 def test_a_world_that_fails_to_build_frees_its_egl_slot(monkeypatch):
     import litebot.sim.world as world_module
 
-    def broken(client):
+    def broken(client, **kwargs):
         raise RuntimeError("no arm today")
 
     monkeypatch.setattr(world_module, "Panda", broken)

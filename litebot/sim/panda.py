@@ -23,6 +23,7 @@ import pybullet_data
 
 from ..robot import MoveRefused, Reach
 from ..rotations import matrix_to_pose, pose_to_matrix, quat_angle_between, quat_slerp
+from .urdfs import wrist_panda_urdf
 
 ARM_JOINTS = tuple(range(7))
 FINGER_JOINTS = (9, 10)
@@ -71,13 +72,15 @@ class UnreachableError(MoveRefused):
         return type(self), (self.target, self.position_error, self.angle_error, self._why)
 
 
-def _load_panda(client: int, shapes: bool = True) -> int:
+def _load_panda(client: int, shapes: bool = True, arm_visuals: bool = True) -> int:
+    """Load the Panda; ``arm_visuals=False`` takes the copy whose arm links draw nothing
+    (:func:`litebot.sim.urdfs.wrist_panda_urdf`), with the same links, joints and collisions."""
     p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=client)
     flags = p.URDF_USE_INERTIA_FROM_FILE
     if not shapes:  # kinematics only: the meshes would cost ~70 MiB and are never looked at
         flags |= p.URDF_IGNORE_VISUAL_SHAPES | p.URDF_IGNORE_COLLISION_SHAPES
-    return p.loadURDF("franka_panda/panda.urdf", [0, 0, 0], useFixedBase=True, flags=flags,
-                      physicsClientId=client)
+    urdf = "franka_panda/panda.urdf" if arm_visuals or not shapes else wrist_panda_urdf()
+    return p.loadURDF(urdf, [0, 0, 0], useFixedBase=True, flags=flags, physicsClientId=client)
 
 
 def _set_joints(body: int, client: int, q) -> None:
@@ -236,11 +239,15 @@ class Panda:
     ----------
     client : int
         PyBullet client id of the world.
+    arm_visuals : bool
+        Draw the whole arm (True), or leave out ``panda_link3`` to ``panda_link7``, which the
+        wrist camera never sees (:mod:`litebot.sim.urdfs`).
     """
 
-    def __init__(self, client: int):
+    def __init__(self, client: int, arm_visuals: bool = True):
         self.client = client
-        self.body = _load_panda(client)
+        self.arm_visuals = bool(arm_visuals)
+        self.body = _load_panda(client, arm_visuals=self.arm_visuals)
         self.kin = PandaKinematics()
         for finger in FINGER_JOINTS:
             p.changeDynamics(self.body, finger, lateralFriction=1.5, spinningFriction=0.01,

@@ -78,6 +78,20 @@ def _egl_world():
     return world
 
 
+def _switch_shadow_pass(plugin: str, enabled: bool) -> bool:
+    """Set the freshly loaded EGL plugin's shadow pass (a flag of the plugin's, not the world's:
+    set on every load, so a world never inherits the last one's); returns whether it is on."""
+    from .egl_shadow import ShadowPassError, ShadowPassWarning, set_shadow_pass
+
+    try:
+        set_shadow_pass(plugin, enabled)
+    except ShadowPassError as e:
+        if not enabled:  # on is the plugin's own default: nothing to do when on is asked for
+            warnings.warn(str(e), ShadowPassWarning, stacklevel=_outside_package_stacklevel())
+        return True
+    return bool(enabled)
+
+
 def _outside_package_stacklevel() -> int:
     """The ``stacklevel`` that names the first caller outside ``litebot/sim`` (the line that
     asked for the world, whether through ``World(...)`` or ``World.from_trial(...)``)."""
@@ -113,13 +127,14 @@ def _quiet_stdout(stderr: bool = False):
             os.close(keep)
 
 
-def _load_egl(client: int) -> bool:
+def _load_egl(client: int) -> Optional[str]:
+    """Load the EGL plugin into ``client``; returns the plugin's file, or None when it did not load."""
     loader = pkgutil.get_loader("eglRenderer")
     if loader is None:
-        return False
+        return None
     with _quiet_stdout(stderr=True):  # a failure shows in the return value, and we say so
         plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=client)
-    return plugin >= 0
+    return loader.get_filename() if plugin >= 0 else None
 
 
 class Closeable:
@@ -179,6 +194,23 @@ class World(Closeable):
         512 px: 37 ms a frame with it, 30 ms without), so a run whose pipeline never reads it
         (the depth foreground stands in for it) can turn it off; captures then carry None. The
         attribute of the same name may be switched between captures.
+    arm_visuals : bool
+        Draw the whole arm (True), or leave out ``panda_link3`` to ``panda_link7`` (False), the
+        links the wrist camera never sees (:mod:`litebot.sim.urdfs` says how that was
+        measured). False leaves the wrist view as it was (identical rgb, depth and segmentation
+        from the five demonstrations' context poses, ``tests/test_sim.py``; with
+        ``shadow_pass=True`` the arm's shadow goes too) and renders it faster
+        (``benchmarks/render.py``). Pictures from elsewhere (:meth:`shoulder_view`, GIFs) then
+        show an arm cut off at the shoulder and a hand floating in the air: build worlds that
+        record such pictures with True.
+    shadow_pass : bool
+        EGL only: really turn PyBullet's EGL shadow pass off (False), which ``shadow=0`` does
+        not (:mod:`litebot.sim.egl_shadow`), or let the plugin draw its shadow map (True: the
+        arm's and the objects' shadows on the table, and inside the mug, from a world's third
+        frame on). Off is ~2x faster at 512 px and is how the demonstrations in
+        ``data/demos`` were rendered (each context was its world's first frame, which has no
+        shadows). Where the plugin's flag cannot be found, the pass stays on with a
+        :class:`~litebot.sim.egl_shadow.ShadowPassWarning`; :attr:`shadow_pass` says which.
 
     Examples
     --------
@@ -190,7 +222,7 @@ class World(Closeable):
 
     def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
                  table: str = "wood", time_step: float = 1.0 / 240.0, light_direction=None,
-                 segmentation: bool = True):
+                 segmentation: bool = True, arm_visuals: bool = True, shadow_pass: bool = False):
         self.client, self.gui, self.robot = None, gui, None
         if renderer not in RENDERERS:
             raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
@@ -206,12 +238,14 @@ class World(Closeable):
         with _quiet_stdout():
             self.client = p.connect(p.GUI if gui else p.DIRECT)
         try:
-            self._build(gui, renderer, busy, table, time_step, light_direction, segmentation)
+            self._build(gui, renderer, busy, table, time_step, light_direction, segmentation,
+                        arm_visuals, shadow_pass)
         except BaseException:
             self.close()  # a half-built world must not keep its client, nor the EGL slot
             raise
 
-    def _build(self, gui, renderer, busy, table, time_step, light_direction, segmentation):
+    def _build(self, gui, renderer, busy, table, time_step, light_direction, segmentation,
+               arm_visuals, shadow_pass):
         """The rest of ``__init__`` once the client is connected (``busy``: the open EGL world)."""
         global _EGL_OWNER
         self.renderer = "tiny"
@@ -224,14 +258,17 @@ class World(Closeable):
                 RendererFallbackWarning, stacklevel=_outside_package_stacklevel())
         elif renderer in ("auto", "egl"):
             # the plugin must come before any URDF, else frames come out blank
-            if _load_egl(self.client):
+            plugin = _load_egl(self.client)
+            if plugin is not None:
                 self.renderer = "egl"
                 _EGL_OWNER = weakref.ref(self)
+                shadow_pass = _switch_shadow_pass(plugin, shadow_pass)
             elif renderer == "egl":
                 raise RendererError(
                     "the EGL renderer did not load; install Debian's libegl1 libegl-mesa0 "
                     "libgl1-mesa-dri (make setup does), or pass renderer='tiny'")
-        # shadows must be off before the first render
+        self.shadow_pass = bool(shadow_pass) and self.renderer == "egl" and not gui
+        # the GUI's shadows must be off before the first render (EGL's: _switch_shadow_pass)
         p.configureDebugVisualizer(p.COV_ENABLE_SHADOWS, 0, physicsClientId=self.client)
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self.client)
@@ -246,7 +283,8 @@ class World(Closeable):
                                 TABLE_POSITION, list(euler_xyz_to_quat([0.0, 0.0, np.pi / 2])),
                                 useFixedBase=True, physicsClientId=self.client)
         self.table_style = table
-        self.robot = Panda(self.client)
+        self.robot = Panda(self.client, arm_visuals=arm_visuals)
+        self.arm_visuals = self.robot.arm_visuals
         # The arm stands at the table's edge, its shoulder below the table top: the thesis's layout.
         # Its base and first links would otherwise scrape the edge and stall joint 1 (seen with the
         # hand low over the far side), so they do not collide with the table they are clamped to.
