@@ -117,8 +117,10 @@ def cmd_run(args) -> int:
     if args.task:
         bot.demos_of(args.task)  # an unknown task fails here, before the world is built
     t0 = time.perf_counter()
+    # the whole arm is drawn: the GIF's shoulder view shows it (the wrist view is the same
+    # without it, only slower; litebot.sim.urdfs)
     world_kwargs = dict(renderer=config.renderer, image_size=config.image_size,
-                        segmentation=config.needs_segmentation)
+                        segmentation=config.needs_segmentation, arm_visuals=True)
     with world_class(args.simulator).from_trial(trial, **world_kwargs) as world:
         t_scene = time.perf_counter() - t0
         recorder = FrameRecorder(world, lambda: world.shoulder_view((240, 180)), pieces=args.gif_pieces)

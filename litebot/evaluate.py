@@ -381,7 +381,8 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
             world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),
                                            renderer=getattr(config, "renderer", "auto"),
                                            light_direction=perturbation.light, table=table,
-                                           segmentation=getattr(config, "needs_segmentation", True))
+                                           segmentation=getattr(config, "needs_segmentation", True),
+                                           arm_visuals=False)  # no pictures: only the wrist looks
             if not world.settle_report.get(trial.task, {}).get("on_table", True):
                 record["failure"] = FELL_OFF
                 out["excluded"] = True
