@@ -2,10 +2,16 @@
 
 For EGL and TinyRenderer at 512 and 1024 pixels, in the default scene (``DEFAULT_TRIAL``) seen
 from a start pose looking down at the mug and the lego brick (thesis 3.2.4), this prints the
-median time of ``World.capture`` over ``--frames`` frames after a separate first (warm-up) frame,
-then the depth and segmentation agreement of the two renderers from that same pose.
+median time of ``World.capture`` over ``--frames`` frames after a separate first frame, for each
+way of drawing the arm (``arm_visuals``: the whole arm, or without the links the wrist camera
+never sees) and, with EGL, with its shadow pass on or really off (``shadow_pass``; issue 13).
+Each variant's world is built once a round, ``--rounds`` rounds, so that a machine whose speed
+drifts falls on all variants alike; the median is over every round's frames. The machine's
+speed probe (``litebot.evaluate.speed_probe_ms``) is printed before and after. Then the depth
+and segmentation agreement of the two renderers, World's defaults, from that same pose.
 
-    .venv/bin/python benchmarks/render.py [--frames 10] [--sizes 512 1024] [--agreement-size 512]
+    .venv/bin/python benchmarks/render.py [--frames 10] [--rounds 3] [--sizes 512 1024]
+                                          [--agreement-size 512]
 """
 
 import argparse
@@ -19,6 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from litebot.evaluate import speed_probe_ms  # noqa: E402
 from litebot.scenes import DEFAULT_TRIAL  # noqa: E402
 from litebot.sim.world import World, _quiet_stdout, start_pose  # noqa: E402
 from litebot.viz.camera import compare_renderers  # noqa: E402
@@ -42,61 +49,91 @@ def quiet_c_stdout():
 
 
 def time_frames(world, frames):
-    """Capture ``1 + frames`` times; return (first frame seconds, per-frame seconds, last obs)."""
+    """Capture ``1 + frames`` times; return (first frame s, per-frame capture s, per-frame
+    getCameraImage s, last obs)."""
     wall = time.perf_counter()
     with quiet_c_stdout():  # Mesa prints its vendor line on the first EGL frame
         first = world.capture()
     first_s = time.perf_counter() - wall
-    seconds, obs = [], first
+    seconds, render, obs = [], [], first
     for _ in range(frames):
         wall = time.perf_counter()
         obs = world.capture()
         seconds.append(time.perf_counter() - wall)
-    return first_s, seconds, obs
+        render.append(obs.meta["render_seconds"])
+    return first_s, seconds, render, obs
+
+
+#: (renderer, arm_visuals, shadow_pass): the first is how every wrist frame was drawn before
+#: issue 13 (EGL's shadow pass cannot be turned off through PyBullet's API)
+VARIANTS = (("egl", True, True), ("egl", True, False), ("egl", False, True), ("egl", False, False),
+            ("tiny", True, False), ("tiny", False, False))
+
+
+def measure(size, variant, frames, X_WE):
+    renderer, arm_visuals, shadow_pass = variant
+    world = World.from_trial(DEFAULT_TRIAL, renderer=renderer, image_size=size,
+                             arm_visuals=arm_visuals, shadow_pass=shadow_pass)
+    try:
+        world.move_to(X_WE, teleport=True)
+        first_s, seconds, render, obs = time_frames(world, frames)
+        scenery = (world.plane, world.table, world.robot.body)
+    finally:
+        with quiet_c_stdout():
+            world.close()
+    return first_s, seconds, render, obs, scenery
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--frames", type=int, default=10, help="timed frames after the warm-up")
+    parser.add_argument("--frames", type=int, default=10, help="timed frames a round, after the first")
+    parser.add_argument("--rounds", type=int, default=3, help="worlds built per variant, interleaved")
     parser.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
     parser.add_argument("--agreement-size", type=int, default=512)
     args = parser.parse_args(argv)
-    if args.frames < 1:
-        parser.error("--frames must be at least 1")
+    if args.frames < 1 or args.rounds < 1:
+        parser.error("--frames and --rounds must be at least 1")
 
     X_WE = start_pose(LOOK_AT_XY, height=EE_HEIGHT)
-    rows, last = [], {}
+    probe = [speed_probe_ms()]
+    timed, last = {}, {}
     for size in sorted(set(args.sizes) | {args.agreement_size}):
-        for renderer in RENDERERS:
-            world = World.from_trial(DEFAULT_TRIAL, renderer=renderer, image_size=size)
-            try:
-                world.move_to(X_WE, teleport=True)
-                first_s, seconds, obs = time_frames(world, args.frames)
-                scenery = (world.plane, world.table, world.robot.body)
-            finally:
-                with quiet_c_stdout():
-                    world.close()
-            if size in args.sizes:
-                rows.append((renderer, size, first_s, statistics.median(seconds),
-                             min(seconds), max(seconds)))
-            if size == args.agreement_size:
-                last[renderer] = obs
+        variants = VARIANTS if size in args.sizes else [v for v in VARIANTS if v[1] and not v[2]]
+        for _ in range(args.rounds if size in args.sizes else 1):
+            for variant in variants:
+                first_s, seconds, render, obs, scenery = measure(size, variant, args.frames, X_WE)
+                row = timed.setdefault((size, variant), ([], [], []))
+                row[0].append(first_s)
+                row[1].extend(seconds)
+                row[2].extend(render)
+                if size == args.agreement_size and variant[1] and not variant[2]:
+                    last[variant[0]] = obs
+    probe.append(speed_probe_ms())
 
-    print(f"# Wrist-camera render time ({args.frames} frames after one warm-up frame)\n")
-    print("| renderer | size | first frame (s) | median (s) | min (s) | max (s) | median fps |")
-    print("|---|---|---|---|---|---|---|")
-    for renderer, size, first_s, med, lo, hi in rows:
-        print(f"| {renderer} | {size}x{size} | {first_s:.3f} | {med:.3f} | {lo:.3f} | {hi:.3f} "
-              f"| {1.0 / med:.1f} |")
+    print(f"# Wrist-camera render time ({args.rounds} rounds of {args.frames} frames, each after "
+          f"a first frame)\n")
+    print("| renderer | size | arm | shadow pass | first frame (s) | median capture (s) | "
+          "median getCameraImage (s) | min (s) | max (s) | median fps |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for (size, (renderer, arm, shadow)), (first, seconds, render) in timed.items():
+        if size not in args.sizes:
+            continue
+        med = statistics.median(seconds)
+        print(f"| {renderer} | {size}x{size} | {'whole' if arm else 'wrist (no links 3-7)'} | "
+              f"{('on' if shadow else 'off') if renderer == 'egl' else '-'} | "
+              f"{statistics.median(first):.3f} | {med:.4f} | {statistics.median(render):.4f} | "
+              f"{min(seconds):.3f} | {max(seconds):.3f} | {1.0 / med:.1f} |")
     print(f"\nMeasured: wall-clock time of World.capture() (getCameraImage plus conversion of the "
-          f"depth buffer to metres), one fresh World per renderer and size, pose "
-          f"start_pose({LOOK_AT_XY}, height={EE_HEIGHT}) reached by teleport; the first frame "
-          f"is timed apart and left out of the median. {platform.platform()}, "
-          f"Python {platform.python_version()}.")
+          f"depth buffer to metres) and of its getCameraImage call alone, a fresh World per "
+          f"variant, size and round, pose start_pose({LOOK_AT_XY}, height={EE_HEIGHT}) reached "
+          f"by teleport; the first frame is timed apart and left out of the medians. Speed probe "
+          f"{probe[0]:.0f} ms before, {probe[1]:.0f} ms after (114 ms on the day issue 4 set "
+          f"the speed targets). {platform.platform()}, Python {platform.python_version()}.")
 
     agree = compare_renderers(last["egl"], last["tiny"], scenery_ids=scenery)
     n = args.agreement_size
-    print(f"\n# EGL against TinyRenderer at {n}x{n}, same pose\n")
+    print(f"\n# EGL against TinyRenderer at {n}x{n}, same pose, World's defaults (whole arm, "
+          f"EGL's shadow pass off)\n")
     print("| measure | value |")
     print("|---|---|")
     print(f"| depth, all valid pixels: max / median abs diff | {agree.depth_max_mm:.2f} / "
