@@ -68,6 +68,8 @@ def time_frames(world, frames):
 #: issue 13 (EGL's shadow pass cannot be turned off through PyBullet's API)
 VARIANTS = (("egl", True, True), ("egl", True, False), ("egl", False, True), ("egl", False, False),
             ("tiny", True, False), ("tiny", False, False))
+#: World's defaults, whose EGL and TinyRenderer frames the agreement table compares
+DEFAULTS = (("egl", True, True), ("tiny", True, False))
 
 
 def measure(size, variant, frames, X_WE):
@@ -98,7 +100,7 @@ def main(argv=None):
     probe = [speed_probe_ms()]
     timed, last = {}, {}
     for size in sorted(set(args.sizes) | {args.agreement_size}):
-        variants = VARIANTS if size in args.sizes else [v for v in VARIANTS if v[1] and not v[2]]
+        variants = VARIANTS if size in args.sizes else DEFAULTS
         for _ in range(args.rounds if size in args.sizes else 1):
             for variant in variants:
                 first_s, seconds, render, obs, scenery = measure(size, variant, args.frames, X_WE)
@@ -106,7 +108,7 @@ def main(argv=None):
                 row[0].append(first_s)
                 row[1].extend(seconds)
                 row[2].extend(render)
-                if size == args.agreement_size and variant[1] and not variant[2]:
+                if size == args.agreement_size and variant in DEFAULTS:
                     last[variant[0]] = obs
     probe.append(speed_probe_ms())
 
@@ -133,7 +135,7 @@ def main(argv=None):
     agree = compare_renderers(last["egl"], last["tiny"], scenery_ids=scenery)
     n = args.agreement_size
     print(f"\n# EGL against TinyRenderer at {n}x{n}, same pose, World's defaults (whole arm, "
-          f"EGL's shadow pass off)\n")
+          f"EGL's shadow pass on)\n")
     print("| measure | value |")
     print("|---|---|")
     print(f"| depth, all valid pixels: max / median abs diff | {agree.depth_max_mm:.2f} / "

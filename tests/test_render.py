@@ -103,13 +103,13 @@ def test_wrist_camera_never_sees_the_hidden_links():
     assert not hidden & set(seen), seen
 
 
-def _demo_views(name, arm_visuals):
+def _demo_views(name, arm_visuals, shadow_pass=False):
     """Wrist captures from the demonstration's context pose and keyframes, in its scene."""
     demo = load(f"data/demos/{name}")
     trial = load_suite("data/suites/demos.json")[f"{name}-demo"]
     size = tuple(demo.context.size)
     with World.from_trial(trial, image_size=size, renderer=demo.meta.renderer if EGL else "tiny",
-                          arm_visuals=arm_visuals) as w:
+                          arm_visuals=arm_visuals, shadow_pass=shadow_pass) as w:
         assert w.arm_visuals == arm_visuals
         views = []
         for X_WE in [demo.context.X_WE] + list(demo.poses):
@@ -120,14 +120,26 @@ def _demo_views(name, arm_visuals):
 
 @pytest.mark.parametrize("name", DEMOS)
 def test_wrist_view_is_the_same_without_the_arm_visuals(name):
-    """So data/demos needs no re-recording for it: every pixel of rgb, depth and segmentation
-    from the demonstration's own poses. (With the shadow pass on it would not be: the arm's
-    shadow lies across the table in view, 37-41 thousand of the 262,144 pixels.)"""
+    """Without shadows, every pixel of rgb, depth and segmentation from the demonstration's own
+    poses: the links left out are never in view."""
     full, light = _demo_views(name, True), _demo_views(name, False)
     for a, b in zip(full, light):
         np.testing.assert_array_equal(a.rgb, b.rgb)
         np.testing.assert_array_equal(a.depth, b.depth)
         np.testing.assert_array_equal(a.segmentation, b.segmentation)
+
+
+@needs_egl
+def test_with_the_shadow_pass_only_the_arms_shadow_goes():
+    """EGL's shadow pass on (World's default): the arm's shadow lies across the table in view
+    (measured: 37-41 thousand of the 262,144 pixels of each demonstration's context view);
+    without links 3-7 those pixels are lighter, and nothing else changes."""
+    full, light = _demo_views("mug", True, True)[0], _demo_views("mug", False, True)[0]
+    np.testing.assert_array_equal(full.depth, light.depth)
+    np.testing.assert_array_equal(full.segmentation, light.segmentation)
+    changed = (full.rgb != light.rgb).any(axis=2)
+    assert 0.05 < changed.mean() < 0.3
+    assert np.all(full.rgb[changed].astype(int).sum(axis=1) < light.rgb[changed].astype(int).sum(axis=1))
 
 
 def _three_frames(**kwargs):
@@ -138,15 +150,16 @@ def _three_frames(**kwargs):
 
 
 @needs_egl
-def test_shadow_pass_is_really_off_by_default_and_can_be_turned_on():
-    on, shadowed = _three_frames(shadow_pass=True)
-    off, plain = _three_frames()
+def test_shadow_pass_can_really_be_turned_off():
+    on, shadowed = _three_frames()
+    off, plain = _three_frames(shadow_pass=False)
     assert on and not off
     # the arm's shadow darkens the table in view
     assert (shadowed[-1].astype(int).sum(axis=2) < plain[-1].astype(int).sum(axis=2) - 30).mean() > 0.05
     assert all(np.array_equal(plain[0], f) for f in plain)
-    off_again, after = _three_frames()  # the plugin's flag is set afresh for every world
-    assert not off_again and np.array_equal(after[-1], plain[-1])
+    assert all(np.array_equal(shadowed[0], f) for f in shadowed)  # warm_up paid the plain frames
+    on_again, after = _three_frames()  # the plugin's flag is set afresh for every world
+    assert on_again and np.array_equal(after[-1], shadowed[-1])
 
 
 def test_shadow_pass_switch_refuses_a_file_without_the_flag():
