@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from litebot.camera import valid_depth
@@ -65,7 +66,7 @@ def _fail(shape, start, message) -> Foreground:
 def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
                           margin: float = 0.005, inlier_distance: float = 0.003,
                           iterations: int = 64, sample: int = 2000, min_inlier_share: float = 0.1,
-                          rng=0) -> Foreground:
+                          min_part_px: int = 16, rng=0) -> Foreground:
     """Mask of what stands more than ``margin`` above the dominant plane of a depth map.
 
     Parameters
@@ -86,6 +87,11 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
         Number of valid pixels the plane is fitted on.
     min_inlier_share : float
         A plane holding fewer of the valid pixels than this is not "dominant": the result fails.
+    min_part_px : int
+        Connected parts of the mask smaller than this many pixels are dropped: depth noise
+        lifts scattered table pixels above the margin (2 mm of it, a few hundredths of the
+        table), and specks between two objects would join them into one cluster downstream.
+        0 keeps every pixel.
     rng : int or numpy.random.Generator
         Seed for the subsample and the hypotheses.
 
@@ -173,4 +179,10 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
     if share < min_inlier_share:
         return _fail(depth.shape, start, f"no dominant plane: the best plane holds {share:.0%} of the "
                      f"valid pixels (< {min_inlier_share:.0%}); is the table in view?")
+    if min_part_px > 1 and mask.any():
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+        small = stats[:, cv2.CC_STAT_AREA] < min_part_px
+        small[0] = False  # the background
+        if small[1:].any():
+            mask &= ~small[labels]
     return Foreground(mask, normal, offset, share, height, time.perf_counter() - start)

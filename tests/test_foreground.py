@@ -93,3 +93,20 @@ def test_wrong_shapes():
         foreground_from_depth(np.ones((64, 64), np.uint16), K)
     with pytest.raises(DepthError, match="K"):
         foreground_from_depth(np.ones((64, 64)), K[:2])
+
+
+def test_specks_of_depth_noise_are_dropped():
+    """2 mm of Gaussian depth noise lifts about one table pixel in 160 above the 5 mm margin, in
+    specks of a pixel or two; they are dropped (but for those touching the box, which join
+    its part), the box is kept whole."""
+    import cv2
+
+    depth, K, box, _, _ = tilted_table_with_box(n=256)
+    rng = np.random.default_rng(7)
+    noisy = (depth + rng.normal(0.0, 0.002, depth.shape)).astype(np.float32)
+    raw = foreground_from_depth(noisy, K, min_part_px=0).mask
+    assert (raw & ~box).sum() > 100  # the specks, without the filter
+    fg = foreground_from_depth(noisy, K)
+    near_box = cv2.dilate(box.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    assert not (fg.mask & ~near_box).any()
+    assert (fg.mask & box).sum() >= 0.99 * box.sum()
