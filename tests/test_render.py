@@ -1,5 +1,7 @@
 """The wrist view's render: the arm links it never sees, EGL's shadow pass (issue 13, item 1)."""
 
+from pathlib import Path
+
 import numpy as np
 import pybullet as p
 import pybullet_data
@@ -166,3 +168,23 @@ def test_shadow_pass_switch_refuses_a_file_without_the_flag():
     assert symbol_value(__file__) is None
     with pytest.raises(ShadowPassError, match="shadow pass stays on"):
         set_shadow_pass(__file__, False)
+
+
+def test_wrist_urdf_copies_of_two_installs_do_not_share_a_cache_entry(tmp_path, monkeypatch):
+    """The copy names its meshes by absolute path, so a second pybullet_data with the same file
+    (another virtualenv, a CI clone) gets its own entry, pointing at its own meshes."""
+    import shutil
+
+    import pybullet_data
+
+    from litebot.sim import urdfs
+
+    monkeypatch.setenv("LITEBOT_CACHE", str(tmp_path / "cache"))
+    first = urdfs.wrist_panda_urdf()
+    other = tmp_path / "data"
+    shutil.copytree(Path(pybullet_data.getDataPath()) / "franka_panda", other / "franka_panda")
+    monkeypatch.setattr(pybullet_data, "getDataPath", lambda: str(other))
+    second = urdfs.wrist_panda_urdf()
+    assert second != first
+    assert str(other / "franka_panda") in Path(second).read_text()
+    assert str(other) not in Path(first).read_text()

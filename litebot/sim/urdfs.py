@@ -1,4 +1,5 @@
-"""Variants of ``pybullet_data``'s URDFs, written once to a cache folder keyed by the source's hash.
+"""Variants of ``pybullet_data``'s URDFs, written once to a cache folder keyed by the source's hash
+and place.
 
 The wrist camera looks down and away from the arm, and never sees most of it: measured at 512 px
 with PyBullet's link-index segmentation, from 500 random poses over the table (400 looking
@@ -125,10 +126,12 @@ def _write_once(path: Path, text: str) -> None:
 
 def wrist_panda_urdf() -> str:
     """The path of ``franka_panda/panda.urdf`` with :data:`HIDDEN_LINKS` hidden (:func:`hide_visuals`),
-    written on first use to :func:`cache_folder` under the source's SHA-256."""
+    written on first use to :func:`cache_folder` under the SHA-256 of the source and its folder
+    (the copy names its meshes by absolute path: two virtualenvs with the same pybullet_data
+    must not share one)."""
     source = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
     text = source.read_text()
-    digest = hashlib.sha256(f"{_FORMAT}:{text}".encode()).hexdigest()[:16]
+    digest = hashlib.sha256(f"{_FORMAT}:{source.resolve()}:{text}".encode()).hexdigest()[:16]
     path = cache_folder() / f"panda-wrist-{digest}.urdf"
     empty = cache_folder() / "empty.obj"
     if not empty.exists():
