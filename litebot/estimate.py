@@ -51,6 +51,8 @@ from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
 from litebot.keypoints import THESIS_ORB, Features, detect
 from litebot.lifting import lift_matches
 from litebot.matching import Matches, brute_force, gms, outlier_filter, segmentation_filter
+from litebot.retrieval import ALIKE_COLOUR, ALIKE_LOG_HEIGHT, colour_histogram
+from litebot.rotations import planar_yaw
 
 SEGMENTATION_SOURCES = ("none", "sim", "depth")
 
@@ -184,7 +186,7 @@ class EstimateConfig:
         repeated parts (the dominoes, 4 cm apart) and ICP alike settle one period off; the
         matches then propose only slid placements too, so the shifts are tried directly. An
         empty tuple turns them off.
-    turn_deg : int
+    n_turns : int
         Further hypotheses for an object of one part: the chosen fit turned about the vertical
         in this many equal steps (0 turns them off), refined by ICP (see ``turn_refine``).
         A body of revolution seen from the same place relative to it gives the same partial
@@ -198,7 +200,7 @@ class EstimateConfig:
         them, those then contradicting the captures least, are refined fully and judged.
     turn_share : float
         A turned hypothesis replaces the chosen fit when its free-space share is at most this
-        and at most half the chosen fit's, whatever its RMS (see ``turn_deg``).
+        and at most half the chosen fit's, whatever its RMS (see ``n_turns``).
     slide_evidence : tuple of 3 floats
         For an object of several parts, a slid placement is also judged as it is, without ICP
         (see :func:`_judge_slides`): it replaces a fit contradicting more than ``[0]`` of the
@@ -253,7 +255,7 @@ class EstimateConfig:
     hypotheses: int = 4
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
-    turn_deg: int = 12
+    n_turns: int = 12
     turn_refine: int = 3
     turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
@@ -525,8 +527,6 @@ def _shape(cloud: ObjectCloud, keep: np.ndarray) -> np.ndarray:
 
 def _colour(cloud: ObjectCloud, keep: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     """The colour histogram (:func:`litebot.retrieval.colour_histogram`) of the points ``keep``."""
-    from litebot.retrieval import colour_histogram
-
     uv = cloud.uv[keep].astype(int)
     return colour_histogram(rgb[uv[:, 1], uv[:, 0]])
 
@@ -576,8 +576,8 @@ def _alike_parts(keep: np.ndarray, fine: ObjectCloud, rgb: np.ndarray, height: f
                  colour: np.ndarray) -> np.ndarray:
     """``keep`` (a cluster of a line of parts, joined at ``cluster_m``) without the parts of
     ``fine`` (the same points clustered at ``part_m``) that look unlike the demonstration's
-    parts: colour histograms farther than 0.4 (Hellinger) or heights a factor 1.6 apart, the
-    rule :func:`litebot.retrieval.describe_blobs` joins parts by. A ball beside a domino line
+    parts: colour histograms farther than ``ALIKE_COLOUR`` (Hellinger) or heights a factor 1.6
+    apart (``ALIKE_LOG_HEIGHT``), the rule :func:`litebot.retrieval.describe_blobs` joins parts by. A ball beside a domino line
     whose first dominoes are half out of view joins the line's cluster in the image; this
     takes it out. Returns ``keep`` unchanged when no part is alike."""
     out = np.zeros_like(keep)
@@ -587,7 +587,7 @@ def _alike_parts(keep: np.ndarray, fine: ObjectCloud, rgb: np.ndarray, height: f
             continue
         h = np.nanpercentile(fine.height[part], 95) if np.isfinite(fine.height[part]).any() else 0.0
         d = np.sqrt(max(0.0, 1.0 - _colour(fine, part, rgb) @ colour))
-        if d < 0.4 and abs(np.log(max(h, 1e-3) / max(height, 1e-3))) < 0.47:
+        if d < ALIKE_COLOUR and abs(np.log(max(h, 1e-3) / max(height, 1e-3))) < ALIKE_LOG_HEIGHT:
             out |= part
     return out if out.any() else keep
 
@@ -853,9 +853,7 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
     (metres): the placements of a repeated pattern one, two, three periods off."""
     if not offsets or len(dst) < 10:
         return []
-    xy = dst[:, :2] - dst[:, :2].mean(axis=0)
-    _, vecs = np.linalg.eigh(xy.T @ xy)
-    axis = np.r_[vecs[:, -1], 0.0]  # eigh sorts ascending: the last is the long axis
+    axis = np.r_[_line_axis(dst), 0.0]
     out = []
     for d in offsets:
         for sign in (1.0, -1.0):
@@ -866,14 +864,14 @@ def _slide_hypotheses(X: np.ndarray, dst: np.ndarray, offsets) -> list:
 
 
 def _judge_turns(chosen, share, src, dst, obs_live, obs_demo, config):
-    """The chosen fit turned about the vertical (a coarse yaw fan of ``config.turn_deg``'s
+    """The chosen fit turned about the vertical (a coarse yaw fan of ``config.n_turns``
     steps, :func:`litebot.icp.yaw_fan`), the ``config.turn_refine`` turns contradicting the
     captures least refined by ICP: the one contradicting them least wins when that is at most
     ``config.turn_share`` and half of ``share``, the chosen fit's. ``(fit, share)``, or None.
-    RMS is no judge here (see ``EstimateConfig.turn_deg``)."""
-    if not config.turn_deg or len(dst) < 10 or len(src) < 10:
+    RMS is no judge here (see ``EstimateConfig.n_turns``)."""
+    if not config.n_turns or len(dst) < 10 or len(src) < 10:
         return None
-    fan, _ = yaw_fan(src, dst, chosen.X, n_yaw=config.turn_deg, trim=config.icp_trim,
+    fan, _ = yaw_fan(src, dst, chosen.X, n_yaw=config.n_turns, trim=config.icp_trim,
                      points=config.icp_coarse_points, iterations=config.icp_coarse_iterations,
                      rng=config.seed)
     raw = [free_space_share(X, src, dst, obs_live, obs_demo, config.free_space_m) for X in fan[1:]]
@@ -907,13 +905,13 @@ def _part_centres(p: np.ndarray, part_m: float, min_share: float = 0.02) -> np.n
     return np.array([p[label == k].mean(axis=0) for k in keep]).reshape(-1, 3)
 
 
-def _line_axis(centres: np.ndarray) -> np.ndarray | None:
-    """Unit direction on the table of the line through ``centres`` (P, 3); None for fewer than 2."""
-    if len(centres) < 2:
+def _line_axis(points: np.ndarray) -> np.ndarray | None:
+    """Unit direction on the table of the long axis of ``points`` (P, 3); None for fewer than 2."""
+    if len(points) < 2:
         return None
-    xy = centres[:, :2] - centres[:, :2].mean(axis=0)
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
     _, vecs = np.linalg.eigh(xy.T @ xy)
-    return vecs[:, -1]
+    return vecs[:, -1]  # eigh sorts ascending: the last is the long axis
 
 
 def _line_hypotheses(src: np.ndarray, dst: np.ndarray, part_m: float,
@@ -937,7 +935,7 @@ def _line_hypotheses(src: np.ndarray, dst: np.ndarray, part_m: float,
     base = np.arctan2(a_d[1], a_d[0]) - np.arctan2(a_s[1], a_s[0])
     yaws = [base, base + np.pi]
     if prior is not None:
-        turn = np.arctan2(prior[1, 0] - prior[0, 1], prior[0, 0] + prior[1, 1])
+        turn = planar_yaw(prior[:3, :3])
         yaws = [min(yaws, key=lambda a: abs(np.angle(np.exp(1j * (a - turn)))))]
     out = []
     for yaw in yaws:

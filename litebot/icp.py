@@ -188,6 +188,14 @@ def _iterate_one(tree, src, R, t, iterations, trim, tolerance):
     return R[None], t[None], np.array([rms]), iterations, False
 
 
+def _fan_start(X_init: np.ndarray, c_s: np.ndarray, yaws: np.ndarray, axis):
+    """Rotations (K, 3, 3) and translations (K, 3) of ``X_init`` composed with each yaw of
+    ``yaws`` about ``axis`` through the source centroid ``c_s``: ``p -> X_init (R_k (p - c_s) + c_s)``."""
+    R0 = X_init[:3, :3] @ axis_angle_matrix(axis, yaws)
+    t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
+    return R0, t0
+
+
 def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None,
         n_yaw: int = 8, axis=(0.0, 0.0, 1.0), trim: float = 0.9, coarse_points: int = 300,
         coarse_iterations: int = 8, max_points: int = 1000, max_iterations: int = 20,
@@ -256,9 +264,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
         X_init[:3, 3] = target.mean(axis=0) - c_s
     X_init = np.asarray(X_init, float)
     yaws = 2 * np.pi * np.arange(n_yaw) / n_yaw
-    Rk = axis_angle_matrix(axis, yaws)
-    R0 = X_init[:3, :3] @ Rk                                      # (K, 3, 3)
-    t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
+    R0, t0 = _fan_start(X_init, c_s, yaws, axis)
 
     R, t, coarse_rms, _, _ = _iterate(_Target(tree) if n_yaw > 1 else tree,
                                       subsample(source, coarse_points), R0, t0,
@@ -302,11 +308,8 @@ def yaw_fan(source: np.ndarray, target: np.ndarray, X_init: np.ndarray, n_yaw: i
     sub = source if len(source) <= points else source[rng.choice(len(source), points, replace=False)]
     cap = 10 * points  # the target, subsampled as icp's tree is
     tgt = target if len(target) <= cap else target[rng.choice(len(target), cap, replace=False)]
-    c_s = source.mean(axis=0)
-    X_init = np.asarray(X_init, float)
-    Rk = axis_angle_matrix((0.0, 0.0, 1.0), 2 * np.pi * np.arange(n_yaw) / n_yaw)
-    R0 = X_init[:3, :3] @ Rk
-    t0 = X_init[:3, :3] @ c_s - np.einsum("kij,j->ki", R0, c_s) + X_init[:3, 3]
+    R0, t0 = _fan_start(np.asarray(X_init, float), source.mean(axis=0),
+                        2 * np.pi * np.arange(n_yaw) / n_yaw, (0.0, 0.0, 1.0))
     R, t, rms, _, _ = _iterate(_Target(cKDTree(tgt)), sub, R0, t0, iterations, trim, 1e-6)
     X = np.tile(np.eye(4), (n_yaw, 1, 1))
     X[:, :3, :3], X[:, :3, 3] = R, t

@@ -87,6 +87,9 @@ NEAR_M = 0.12
 #: the appearance similarity enters the shortlist score to this power (1: as it is)
 APPEARANCE_POWER = 0.5
 N_COLOUR = N_HUE * N_SAT + N_VAL
+#: two parts look alike (one object's, e.g. two dominoes) within this Hellinger distance of
+#: their colour histograms and this log-ratio of their heights (a factor 1.6)
+ALIKE_COLOUR, ALIKE_LOG_HEIGHT = 0.4, 0.47
 #: distance weights: colour (Hellinger), log height, log part area, elongation, log part count
 WEIGHTS = dict(colour=3.0, height=1.5, area=1.0, elongation=1.0, parts=0.3)
 
@@ -222,7 +225,8 @@ def _cluster(obs: Observation, mask: np.ndarray, height: np.ndarray, radius_px: 
         infos.append((len(idx), pid, int(flat_near[idx[0]]), colour_histogram(rgb), np.log(max(hgt, 1e-3))))
     for size, pid, cl, hist, lh in sorted(infos, key=lambda t: -t[0]):
         for g in groups:
-            if g[0] == cl and np.sqrt(max(0.0, 1.0 - hist @ g[1])) < 0.4 and abs(lh - g[2]) < 0.47:
+            if (g[0] == cl and np.sqrt(max(0.0, 1.0 - hist @ g[1])) < ALIKE_COLOUR
+                    and abs(lh - g[2]) < ALIKE_LOG_HEIGHT):
                 g[3].append(pid)
                 break
         else:

@@ -904,12 +904,18 @@ def invert_pose(X):
     return X_inv
 
 
+def planar_yaw(R: np.ndarray) -> float:
+    """The angle about the world vertical of the rotation nearest ``R`` (3, 3) among those
+    about it, radians."""
+    return float(np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1]))
+
+
 def planar_motion(X_motion: np.ndarray, p_W: np.ndarray | None = None) -> np.ndarray:
     """The nearest motion turning only about the world vertical, shape (4, 4): the yaw of
     ``X_motion``'s rotation, and the translation that still takes the centroid of ``p_W`` (demo
     object points, metres; the origin when None) where ``X_motion`` takes it."""
     R = X_motion[:3, :3]
-    yaw = np.arctan2(R[1, 0] - R[0, 1], R[0, 0] + R[1, 1])
+    yaw = planar_yaw(R)
     c, s = np.cos(yaw), np.sin(yaw)
     out = np.eye(4)
     out[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]

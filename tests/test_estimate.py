@@ -314,9 +314,9 @@ def test_a_mug_fitted_with_its_handle_on_the_wrong_side_is_turned_by_free_space(
         {"name": "mug", "position": [0.46, -0.03, 0.45], "euler": [0.0, 0.0, 1.4]}]})
     corpus = load_corpus("data/demos")
     outcomes = {}
-    for label, turns in (("off", 0), ("on", EstimateConfig().turn_deg)):
+    for label, turns in (("off", 0), ("on", EstimateConfig().n_turns)):
         config = preset("default")
-        config = config.replace(estimate=replace(config.estimate, turn_deg=turns))
+        config = config.replace(estimate=replace(config.estimate, n_turns=turns))
         with World.from_trial(trial, image_size=512) as world:
             result = LiteBot(corpus, config).run(world, demo="mug")
             outcomes[label] = (world.check("mug"), [it.decided for it in result.align.iterations])

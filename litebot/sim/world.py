@@ -511,6 +511,8 @@ def _grey_table_urdf() -> str:
     import tempfile
     from pathlib import Path
 
+    from .urdfs import _write_once
+
     source = Path(pybullet_data.getDataPath()) / "table"
     grey = " ".join(f"{c:g}" for c in TABLE_GREY)
     uid = os.getuid() if hasattr(os, "getuid") else 0
@@ -523,9 +525,7 @@ def _grey_table_urdf() -> str:
         for name, text in (("table.mtl", mtl), ("table.obj", (source / "table.obj").read_text()),
                            ("table.urdf", (source / "table.urdf").read_text()
                             .replace('rgba="1 1 1 1"', f'rgba="{grey}"'))):
-            tmp = folder / f"{name}.{os.getpid()}.tmp"
-            tmp.write_text(text)
-            os.replace(tmp, folder / name)  # concurrent workers never see half a file
+            _write_once(folder / name, text)  # concurrent workers never see half a file
     return str(urdf)
 
 
