@@ -133,7 +133,7 @@ def test_wrist_view_is_the_same_without_the_arm_visuals(name):
 
 @needs_egl
 def test_with_the_shadow_pass_only_the_arms_shadow_goes():
-    """EGL's shadow pass on (World's default): the arm's shadow lies across the table in view
+    """EGL's shadow pass on (``shadow_pass=True``): the arm's shadow lies across the table in view
     (measured: 37-41 thousand of the 262,144 pixels of each demonstration's context view);
     without links 3-7 those pixels are lighter, and nothing else changes."""
     full, light = _demo_views("mug", True, True)[0], _demo_views("mug", False, True)[0]
@@ -153,14 +153,14 @@ def _three_frames(**kwargs):
 
 @needs_egl
 def test_shadow_pass_can_really_be_turned_off():
-    on, shadowed = _three_frames()
-    off, plain = _three_frames(shadow_pass=False)
+    on, shadowed = _three_frames(shadow_pass=True)
+    off, plain = _three_frames()  # World's default
     assert on and not off
     # the arm's shadow darkens the table in view
     assert (shadowed[-1].astype(int).sum(axis=2) < plain[-1].astype(int).sum(axis=2) - 30).mean() > 0.05
     assert all(np.array_equal(plain[0], f) for f in plain)
     assert all(np.array_equal(shadowed[0], f) for f in shadowed)  # warm_up paid the plain frames
-    on_again, after = _three_frames()  # the plugin's flag is set afresh for every world
+    on_again, after = _three_frames(shadow_pass=True)  # the plugin's flag is set afresh for every world
     assert on_again and np.array_equal(after[-1], shadowed[-1])
 
 
@@ -188,3 +188,21 @@ def test_wrist_urdf_copies_of_two_installs_do_not_share_a_cache_entry(tmp_path, 
     assert second != first
     assert str(other / "franka_panda") in Path(second).read_text()
     assert str(other) not in Path(first).read_text()
+
+
+@needs_egl
+@pytest.mark.parametrize("name", DEMOS)
+def test_a_default_world_sees_what_the_demonstration_saw(name):
+    """From the demonstration's context pose, in its own scene, a default world's wrist view
+    is the demonstration's context (recorded before the plugin had a shadow map): no shadows
+    between them. With the shadow pass on, the arm's and the object's shadows differ."""
+    demo = load(f"data/demos/{name}")
+    plain, shadowed = _demo_views(name, False)[0], _demo_views(name, False, True)[0]
+    # (the scene, built again, settles within a fraction of a millimetre of the recorded one:
+    # the colours are compared where the depth agrees)
+    same = np.abs(plain.depth - demo.context.depth) < 1e-3
+    assert same.mean() > 0.95
+    differ = lambda obs: (np.abs(obs.rgb.astype(int) - demo.context.rgb).max(axis=2) > 8)[same].mean()
+    # (measured: 0-0.5 % of those pixels without the pass, the mug's edges; 11-18 % with it)
+    assert differ(plain) < 0.01, differ(plain)
+    assert differ(shadowed) > 0.05, differ(shadowed)

@@ -198,18 +198,20 @@ class World(Closeable):
         Draw the whole arm (True), or leave out ``panda_link3`` to ``panda_link7`` (False), the
         links the wrist camera never sees (:mod:`litebot.sim.urdfs` says how that was
         measured). False renders the wrist view faster (``benchmarks/render.py``) and leaves it
-        as it was but for the arm's shadow: with ``shadow_pass=False``, rgb, depth and
-        segmentation are identical from the five demonstrations' poses (``tests/test_render.py``);
-        with the shadow pass on, links 3-7's shadow across the table goes with them. Pictures
+        as it was: without the shadow pass (the default), rgb, depth and segmentation are
+        identical from the five demonstrations' poses (``tests/test_render.py``); with it,
+        links 3-7's shadow across the table goes with them. Pictures
         from elsewhere (:meth:`shoulder_view`, GIFs) show an arm cut off at the shoulder and a
         hand floating in the air: build worlds that record such pictures with True.
     shadow_pass : bool
-        EGL only: let PyBullet's EGL plugin draw its shadow map (True, its default: the arm's and
-        the objects' shadows on the table, and inside the mug, from a world's third frame on), or
-        really turn it off (False), which ``shadow=0`` does not (:mod:`litebot.sim.egl_shadow`).
-        Off halves a 512 px frame and saves ~115 MiB, but changes every wrist image, and the
-        pipeline, tuned on shadowed views, succeeds less without them (README, "What the wrist
-        view costs to draw"). Where the plugin's flag cannot be found, the pass stays on with a
+        EGL only: really turn off the shadow map that PyBullet's EGL plugin draws whatever
+        ``shadow=0`` says (False, the default: :mod:`litebot.sim.egl_shadow`), or let it draw
+        it (True: the arm's and the objects' shadows on the table and inside the mug, from a
+        world's third frame on). Off is how the demonstrations in ``data/demos`` were recorded
+        (each context was its world's first frame, before the plugin had a shadow map), so live
+        views look like them; it also draws a 512 px frame in a third of the time (the 4096 x
+        4096 shadow map costs ~40 ms whatever the image size) and saves ~115 MiB. Where the
+        plugin's flag cannot be found, the pass stays on with a
         :class:`~litebot.sim.egl_shadow.ShadowPassWarning`; :attr:`shadow_pass` says which.
 
     Examples
@@ -222,7 +224,7 @@ class World(Closeable):
 
     def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
                  table: str = "wood", time_step: float = 1.0 / 240.0, light_direction=None,
-                 segmentation: bool = True, arm_visuals: bool = True, shadow_pass: bool = True):
+                 segmentation: bool = True, arm_visuals: bool = True, shadow_pass: bool = False):
         self.client, self.gui, self.robot = None, gui, None
         if renderer not in RENDERERS:
             raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
