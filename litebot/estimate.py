@@ -195,9 +195,20 @@ class EstimateConfig:
         points within 4 mm), and its keypoints, on a rim that looks the same turned, agree.
         Only free space tells: the wrong handle stands where the live camera saw table
         (6-10 % of the points, against 1-2 % for the true pose).
+    twin_deg : float
+        A one-part object's fit that turns more than this (degrees) from the caller's ``prior``
+        (decided by keypoints, ICP or a match hypothesis) is tried a quarter, a half and three
+        quarters of a turn about the object's vertical, nearest the prior first; the first that
+        fits within ``keypoint_tolerance_m`` of its RMS, contradicts the captures no more, and
+        turns less from the prior replaces it (:func:`_twin_near_prior`). A symmetric object (the 2x2 lego brick, the jenga block, the
+        ball) has equal poses a quarter or a half turn apart, and its symmetric texture lets
+        the keypoints agree with any of them; chasing the one farther round turns the arm by up
+        to 180 degrees, out of its reach near the table's far edge. 0 turns it off.
     turn_refine : int
         The turns are refined together for a few iterations (as the ICP fan is); this many of
-        them, those then contradicting the captures least, are refined fully and judged.
+        them, those then contradicting the captures least, are refined fully and judged. All
+        twelve by default: before refinement the turn nearest the truth need not contradict
+        least (a mug's: 18 % against 5-6 % for three wrong turns, 0.4 % once refined).
     turn_share : float
         A turned hypothesis replaces the chosen fit when its free-space share is at most this
         and at most half the chosen fit's, whatever its RMS (see ``n_turns``).
@@ -256,7 +267,8 @@ class EstimateConfig:
     hypothesis_rms_m: float = 0.001
     slide_m: tuple = (0.04, 0.08, 0.12)
     n_turns: int = 12
-    turn_refine: int = 3
+    twin_deg: float = 45.0
+    turn_refine: int = 12
     turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     seed: int = 0
@@ -366,7 +378,9 @@ class MotionEstimate:
         match or slide hypothesis, refined by ICP), ``"slid"`` (with a repeated object's slid
         placement or line hypothesis as it is, :func:`_judge_slides`, :func:`_line_hypotheses`),
         ``"turned"`` (with a one-part object's fit turned about the vertical and refined by ICP,
-        :func:`_judge_turns`) or ``""`` on failure.
+        :func:`_judge_turns`), ``"symmetric"`` (that fit's equal twin a quarter, half or
+        three-quarter turn nearer the caller's prior, :func:`_twin_near_prior`) or ``""`` on
+        failure.
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float
@@ -887,6 +901,73 @@ def _judge_turns(chosen, share, src, dst, obs_live, obs_demo, config):
     return None if best is None else (best, best_share)
 
 
+def _wrap(angle: float) -> float:
+    return float(np.angle(np.exp(1j * angle)))
+
+
+def _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior):
+    """``chosen`` turned by a quarter, a half or three quarters of a turn about the vertical
+    through the live object's centre, nearest the ``prior``'s yaw first, refined by ICP: the
+    first that fits as well (``config.keypoint_tolerance_m``), contradicts the captures no more
+    (:func:`free_space_share`) and ends nearer the prior's yaw, or None (see
+    ``EstimateConfig.twin_deg``). Nothing is tried when ``chosen`` turns within ``twin_deg``
+    of the prior."""
+    if prior is None or not chosen or not config.twin_deg or len(src) < 10 or len(dst) < 10:
+        return None
+    yaw_prior = planar_yaw(prior[:3, :3])
+    gap = _wrap(planar_yaw(chosen.X[:3, :3]) - yaw_prior)
+    if abs(gap) <= np.radians(config.twin_deg):
+        return None
+    centre = _transform(chosen.X, src).mean(axis=0)
+    share = None
+    for turn in sorted((k * np.pi / 2 for k in (1, 2, 3)), key=lambda t: abs(_wrap(gap + t))):
+        if abs(_wrap(gap + turn)) >= abs(gap):
+            break
+        c, s = np.cos(turn), np.sin(turn)
+        T = np.eye(4)
+        T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        T[:3, 3] = centre - T[:3, :3] @ centre
+        fit = _refine_covisible(_icp(src, dst, T @ chosen.X, 1, config), src, dst, obs_live,
+                                obs_demo, config)
+        if (not fit or fit.rms > chosen.rms + config.keypoint_tolerance_m
+                or abs(_wrap(planar_yaw(fit.X[:3, :3]) - yaw_prior)) >= abs(gap)):
+            continue
+        if share is None:
+            share = free_space_share(chosen.X, src, dst, obs_live, obs_demo, config.free_space_m)
+        if free_space_share(fit.X, src, dst, obs_live, obs_demo,
+                            config.free_space_m) <= max(config.free_space_share, share):
+            return fit
+    return None
+
+
+def _main_part(dst: np.ndarray, src: np.ndarray, part_m: float) -> np.ndarray:
+    """Which live points ``dst`` (N, 3) belong to a one-part object: the largest group of points
+    within ``part_m`` of each other on the table, and any other group whose centre lies within
+    the demonstration object's reach (``src``'s largest distance from its centroid) of that
+    group's centre. The live cluster is grown in the image, where clutter touching the object's
+    silhouette joins it though it stands apart on the table. Boolean array of shape (N,)."""
+    keep = np.ones(len(dst), bool)
+    if len(dst) < 20 or len(src) < 3:
+        return keep
+    # groups of occupied cells of half ``part_m`` on the table, touching at a side or corner
+    # (points within ``part_m`` of each other, where a cloud is dense; a few milliseconds
+    # where linking every pair of points took ten times that)
+    ij = np.floor((dst[:, :2] - dst[:, :2].min(axis=0)) / (0.5 * part_m)).astype(int)
+    grid = np.zeros(tuple(ij.max(axis=0) + 1), np.uint8)
+    grid[ij[:, 0], ij[:, 1]] = 1
+    n, cells = cv2.connectedComponents(grid, connectivity=8)
+    n, label = n - 1, cells[ij[:, 0], ij[:, 1]] - 1
+    if n == 1:
+        return keep
+    sizes = np.bincount(label, minlength=n)
+    main = int(np.argmax(sizes))
+    centre = dst[label == main, :2].mean(axis=0)
+    reach = float(np.linalg.norm(src[:, :2] - src[:, :2].mean(axis=0), axis=1).max())
+    near = [k for k in range(n)
+            if np.linalg.norm(dst[label == k, :2].mean(axis=0) - centre) <= reach]
+    return np.isin(label, near)
+
+
 def _part_centres(p: np.ndarray, part_m: float, min_share: float = 0.02) -> np.ndarray:
     """Centroids of the parts of the points ``p`` (N, 3): points within ``part_m`` of each other
     on the table join one part; parts with fewer than ``min_share`` of the points are specks.
@@ -1120,6 +1201,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
         picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
                               obs_live.rgb, like[0], colour)
     dst = cloud_live.p_W[picked]
+    if demo.parts == 1:
+        dst = dst[_main_part(dst, src, config.part_m)]
     seconds["cloud"] = time.perf_counter() - t0
     counts["points_demo"], counts["points_live"] = len(src), len(dst)
     t0 = time.perf_counter()
@@ -1141,6 +1224,10 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,
                                     fg_live, demo.foreground, config, counts, residuals,
                                     repeated=demo.parts > 1, prior=prior)
+    if demo.parts == 1 and decided in ("keypoints", "icp", "hypotheses"):
+        twin = _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior)
+        if twin is not None:
+            chosen, decided = twin, "symmetric"
     if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest
         chosen = _refine_near(chosen, src, dst, config)
     seconds["free_space"] = time.perf_counter() - t0

@@ -11,6 +11,8 @@ of a motion is about the world origin, 0.5 m away, where a rotation error of a f
 degree already moves it by millimetres, and a 90 degree lego ambiguity by half a metre.)
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -164,7 +166,6 @@ def test_domino_line_a_period_off_is_caught_by_free_space():
     the push leaves one standing; judging the slid placements by free space finds the line.
     (Keeping only the line's cluster parts alike the demonstration's, :func:`_alike_parts`,
     now finds it too: it is left out here, so that the test is about the slides.)"""
-    from dataclasses import replace
 
     import litebot.estimate as E
     from litebot import LiteBot, load_corpus, preset
@@ -214,7 +215,6 @@ def test_a_distractor_beside_the_lego_is_not_taken_for_it():
     """A mug 13 cm from a lego turned -57 deg: without keypoint inliers on the lego the old
     choice, the largest cluster, was the mug (17 cm off); clustered in parts and chosen by
     shape, the lego is found to the millimetre."""
-    from dataclasses import replace
 
     demo, live, X_demo, X_live = _near_scene("lego", (0.58, 0.04, -1.0), [("mug", 0.52, -0.1)])
     old = replace(EstimateConfig(), part_m=EstimateConfig().cluster_m, shape_pick=False, near_m=None)
@@ -305,7 +305,6 @@ def test_a_mug_fitted_with_its_handle_on_the_wrong_side_is_turned_by_free_space(
     the demonstration saw it under a wrong yaw, its body fits tighter than at the true pose and
     the rim's keypoints agree, so ICP and keypoints keep the handle on the wrong side and the
     grasp misses. The turned hypotheses, judged on free space, find the handle."""
-    from dataclasses import replace
 
     from litebot import LiteBot, load_corpus, preset
     from litebot.sim import World
@@ -380,3 +379,65 @@ def test_line_hypotheses_put_the_first_part_on_each_live_part():
     assert len(one_way) == 6 and min(np.abs(moved(X) - moved(X_true)).max() for X in one_way) < 0.005
     flipped = _line_hypotheses(src, dst, 0.01, prior=np.diag([-1.0, -1.0, 1.0, 1.0]))
     assert min(np.abs(moved(X) - moved(X_true)).max() for X in flipped) > 0.05
+
+
+def _turned_about(X: np.ndarray, centre: np.ndarray, yaw: float) -> np.ndarray:
+    """``X`` followed by a turn of ``yaw`` radians about the vertical through ``centre``."""
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    T[:3, 3] = centre - T[:3, :3] @ centre
+    return T @ X
+
+
+@pytest.mark.parametrize("name, turn", [("lego", np.pi / 2), ("jenga", np.pi)])
+def test_a_symmetric_object_keeps_to_the_twin_nearer_the_prior(scenes, name, turn):
+    """The lego brick looks the same a quarter turn round, the jenga block a half turn; told
+    that the arm has already turned so far from the estimate's pose, the estimate keeps to
+    the equal pose there, its centre where it is, instead of turning the arm back."""
+    (obs_demo, obs_live), (X_demo, X_live) = scenes[name]
+    X_true = X_live @ np.linalg.inv(X_demo)
+    config = EstimateConfig()
+    demo = prepare_demo(obs_demo, config)
+    centre = X_true[:3, :3] @ demo.cloud.p_W.mean(axis=0) + X_true[:3, 3]
+    # (the scene's keypoints choose the yaw a half turn from the true one for the lego)
+    est = estimate_motion(obs_demo, obs_live, config, demo)
+    prior = _turned_about(est.X_motion, centre, turn)
+    gap = lambda X: np.degrees(abs(np.angle(np.exp(1j * (
+        np.arctan2(X[1, 0], X[0, 0]) - np.arctan2(prior[1, 0], prior[0, 0]))))))
+    on = estimate_motion(obs_demo, obs_live, config, demo, prior=prior)
+    off = estimate_motion(obs_demo, obs_live, replace(config, twin_deg=0.0), demo, prior=prior)
+    assert on.decided == "symmetric" and gap(on.X_motion) < 3.0, (on.decided, gap(on.X_motion))
+    assert off.decided != "symmetric" and gap(off.X_motion) > 45.0
+    moved = on.X_motion[:3, :3] @ demo.cloud.p_W.mean(axis=0) + on.X_motion[:3, 3]
+    assert np.linalg.norm(moved - centre) < 0.004
+
+
+def test_the_mug_is_not_turned_to_its_twin_the_handle_says_no(scenes):
+    """A mug has no equal pose a half turn round (its handle stands where the other camera saw
+    table): with the prior half round from the truth, the estimate stays at the true yaw."""
+    (obs_demo, obs_live), (X_demo, X_live) = scenes["mug"]
+    X_true = X_live @ np.linalg.inv(X_demo)
+    demo = prepare_demo(obs_demo)
+    centre = X_true[:3, :3] @ demo.cloud.p_W.mean(axis=0) + X_true[:3, 3]
+    est = estimate_motion(obs_demo, obs_live, demo_features=demo,
+                          prior=_turned_about(X_true, centre, np.pi))
+    assert est.decided != "symmetric"
+    assert motion_errors("mug", est.X_motion, X_demo, X_live)[2] < MAX_ROTATION_DEG["mug"]
+
+
+def test_main_part_leaves_out_clutter_touching_the_object_in_the_image():
+    """A mug's points, its handle 1 cm out from the body, and a blob of clutter 3 cm beyond
+    the handle on the table (in the image the two silhouettes touch, so the live cluster holds
+    both): the mug is kept, handle included, and the blob is left out."""
+    from litebot.estimate import _main_part
+
+    rng = np.random.default_rng(5)
+    angle = rng.uniform(0, 2 * np.pi, 600)
+    body = np.c_[0.04 * np.cos(angle), 0.04 * np.sin(angle), rng.uniform(0, 0.1, 600)]
+    handle = np.c_[rng.uniform(0.043, 0.065, 80), rng.uniform(-0.006, 0.006, 80),
+                   rng.uniform(0.03, 0.08, 80)]
+    blob = np.c_[rng.uniform(0.095, 0.14, 200), rng.uniform(-0.02, 0.02, 200),
+                 rng.uniform(0, 0.03, 200)]
+    dst = np.vstack([body, handle, blob])
+    keep = _main_part(dst, np.vstack([body, handle]), 0.01)
+    assert keep[:680].all() and not keep[680:].any()
