@@ -2,9 +2,11 @@
 
 ``LiteBot(corpus, config).run(robot)``:
 
-1. *Look.* Capture one wrist image from the configured look pose (the first demonstration's
-   start pose unless ``config.look_pose`` says otherwise) and rank the corpus against it
-   (:func:`litebot.retrieval.retrieve`, 3.4); with ``retrieval="fixed"`` the demonstration is named
+1. *Look.* Capture one wrist image from the configured look pose (above the middle of the
+   demonstrations' start poses unless ``config.look_pose`` says otherwise) and rank the corpus
+   against it (:func:`litebot.retrieval.retrieve`, 3.4); then visit the start poses of the
+   ``config.confirm_top`` leaders, capture from each, and rank them again on those second looks
+   (:func:`litebot.retrieval.confirm`). With ``retrieval="fixed"`` the demonstration is named
    instead, as in the thesis's own memory test (4.3), and no look capture is taken.
 2. *Align.* Move to the chosen demonstration's start pose (where its context was captured) and
    run the alignment loop (:func:`litebot.align.align`, Algorithm 2 lines 2-10).
@@ -81,6 +83,11 @@ class Config:
     look_pose : tuple of 16 floats or None
         Row-major X_WE of the look capture; None: above the middle of the demonstrations'
         start poses (:meth:`LiteBot.look_pose`).
+    confirm_top : int
+        Classical retrieval only: the arm visits the start pose of each of this many leading
+        demonstrations, captures there, and they are ranked again on those second looks
+        (:func:`litebot.retrieval.confirm`); the leader is visited last, so the run goes on
+        from its start pose when it stays the choice. 1 or less: the first look decides.
     renderer : {"auto", "egl", "tiny"}
         Renderer of the simulated world (what the corpus must have been recorded with).
     image_size : int
@@ -99,6 +106,7 @@ class Config:
     vit_weights: Optional[str] = None
     fixed_demo: Optional[str] = None
     look_pose: Optional[tuple] = None
+    confirm_top: int = 2
     renderer: str = "auto"
     image_size: int = 512
     replay_steps: int = 100
@@ -134,7 +142,7 @@ def _thesis() -> Config:
     return Config(
         name="thesis", estimate=THESIS,
         align=AlignConfig(loop="thesis", threshold_mm=200.0, max_iterations=3),
-        transfer="paper", retrieval="dino" if has_weights else "fixed",
+        transfer="paper", retrieval="dino" if has_weights else "fixed", confirm_top=1,
         vit_weights=weights if has_weights else None, renderer="tiny", image_size=1024,
         replay_steps=200)
 
@@ -269,7 +277,8 @@ class RunResult:
     execution : Execution or None
         None when nothing was executed (``align_failed``, ``unreachable``).
     timings : dict of str -> float
-        Seconds: look, retrieval, to_start, align, transfer, execute, total; ``align_seconds`` is
+        Seconds: look, retrieval, confirm (the second looks), to_start, align, transfer,
+        execute, total; ``align_seconds`` is
         from the live capture to aligned.
     config : Config
     look : Observation or None
@@ -427,6 +436,40 @@ class LiteBot:
                       if dataclasses.is_dataclass(corpus) and hasattr(corpus, "demos") else candidates)
         return retrieve(corpus, live, method=cfg.retrieval, **kw)
 
+    def confirm(self, robot: Robot, ranking):
+        """Rank the ``config.confirm_top`` leaders of a classical ``ranking`` again on second
+        looks (:func:`litebot.retrieval.confirm`), the leader's last: each from its start pose
+        moved by how far the first look saw its object moved (:meth:`second_look_pose`; from
+        the start pose itself where that is out of the arm's reach). A pose the arm refuses
+        all the same is left out (its demonstration keeps its first-look place after the
+        others)."""
+        names = [n for n in ranking.names[:max(0, self.config.confirm_top)]]
+        if len(names) < 2:
+            return ranking
+        from .retrieval import confirm
+
+        views, shifts = {}, (ranking.detail or {}).get("shift", {})
+        for name in reversed(names):
+            X = self.second_look_pose(name, shifts.get(name))
+            if not check_reach(robot, X):
+                X = self.demos[name].context.X_WE
+            try:
+                robot.move_to(X)
+            except MoveRefused:
+                continue
+            views[name] = robot.capture()
+        return confirm(self.corpus, ranking, views) if views else ranking
+
+    def second_look_pose(self, name: str, shift=None) -> np.ndarray:
+        """Where the second look at demonstration ``name`` is taken: its start pose
+        (``context.X_WE``) moved on the table by ``shift`` (dx, dy, metres: how far the first
+        look saw its object moved), so that the object stands in view as its context saw it;
+        the start pose itself without a shift. ndarray of shape (4, 4)."""
+        X = np.array(self.demos[name].context.X_WE, dtype=float)
+        if shift is not None:
+            X[:2, 3] += np.asarray(shift, dtype=float)[:2]
+        return X
+
     def demos_of(self, task: Optional[str]) -> list:
         """The demonstrations of ``task`` (all when None); ConfigError naming the corpus's tasks
         when it has none of it."""
@@ -499,6 +542,10 @@ class LiteBot:
         t0 = time.perf_counter()
         ranking = self.choose(look, demo, task)
         timings["retrieval"] = time.perf_counter() - t0
+        if look is not None and getattr(ranking, "method", None) == "classical":
+            t0 = time.perf_counter()
+            ranking = self.confirm(robot, ranking)
+            timings["confirm"] = time.perf_counter() - t0
         chosen = self.demos[ranking.best]
         features = self.features(chosen.name)
         base = dict(demo=chosen.name, ranking=ranking, config=cfg, look=look)

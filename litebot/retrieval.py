@@ -92,6 +92,9 @@ N_COLOUR = N_HUE * N_SAT + N_VAL
 ALIKE_COLOUR, ALIKE_LOG_HEIGHT = 0.4, 0.47
 #: distance weights: colour (Hellinger), log height, log part area, elongation, log part count
 WEIGHTS = dict(colour=3.0, height=1.5, area=1.0, elongation=1.0, parts=0.3)
+#: n ORB + GMS matches count as evidence n / (n + GMS_HALF) that a view shows a demonstration's
+#: object (the re-rank's bonus, and the second look's other appearance test)
+GMS_HALF = 20.0
 
 
 class RetrievalError(ValueError):
@@ -414,12 +417,13 @@ def _orb(obs: Observation, margin_m: float = 0.005):
     return feats.uv.astype(np.float32), feats.descriptors.astype(np.uint8)
 
 
-def _gms_count(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo) -> int:
+def _gms_matches(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo) -> tuple:
+    """Live and demonstration pixels, each (K, 2), of the ORB matches that GMS keeps."""
     from litebot.keypoints import Features
     from litebot.matching import brute_force, gms
 
     if len(uv_live) < 2 or len(uv_demo) < 2:
-        return 0
+        return np.zeros((0, 2)), np.zeros((0, 2))
 
     def feats(uv, d, shape):
         n = len(uv)
@@ -428,9 +432,14 @@ def _gms_count(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo) -> int:
 
     m = brute_force(feats(uv_live, d_live, shape_live), feats(uv_demo, d_demo, shape_demo))
     if len(m.query) == 0:
-        return 0
+        return np.zeros((0, 2)), np.zeros((0, 2))
     # GMS's grid statistics need rotation tolerance: the live object may be turned by any yaw
-    return int(gms(m, with_rotation=True).sum())
+    keep = gms(m, with_rotation=True)
+    return np.asarray(uv_live, float)[m.query[keep]], np.asarray(uv_demo, float)[m.train[keep]]
+
+
+def _gms_count(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo) -> int:
+    return len(_gms_matches(uv_live, d_live, shape_live, uv_demo, d_demo, shape_demo)[0])
 
 
 # -- embeddings on disk (thesis 5.3) ---------------------------------------------------------
@@ -663,6 +672,7 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
     names = [d.name for d in demos]
     if method == "classical":
         scores, detail = _classical(live, entries, seconds, options)
+        detail["shift"] = {names[i]: v for i, v in detail["shift"].items()}
     else:
         scores, detail = _dino(live, entries, seconds, options)
     detail["cache"] = stats
@@ -675,6 +685,121 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
         message = ("nothing stands above the table in the live view (no depth foreground): every "
                    "score is 0; point the camera at the object and capture again")
     return Ranking(method, names_sorted, scores_sorted, seconds, message, detail)
+
+
+def _shifts(live: BlobDescriptor, shape: np.ndarray, owner: np.ndarray, which: np.ndarray) -> dict:
+    """How far each demonstration's object seems to have moved on the table: from its context's
+    blob nearest the live blob of its best pair to that blob (for a blob of several parts, its
+    footprint point nearest, as :func:`_proximity` measures), metres; ``{demo index: (dx, dy)}``
+    for the demonstrations with a pair."""
+    out = {}
+    for i, b in enumerate(which):
+        rows = np.flatnonzero(owner == i)
+        if b < 0 or not len(rows):
+            continue
+        here = live.shape[b, 7:9]
+        if live.shape[b, 3] > 0 and live.nearest is not None and len(live.nearest[b]):
+            gaps = ((live.nearest[b][:, None, :] - shape[None, rows, 7:9]) ** 2).sum(-1)
+            k, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+            here, there = live.nearest[b][k], shape[rows[j], 7:9]
+        else:
+            there = shape[rows[np.argmin(((shape[rows, 7:9] - here) ** 2).sum(-1))], 7:9]
+        out[int(i)] = tuple(float(v) for v in here - there)
+    return out
+
+
+def _second_look(view: Observation, entry: dict, context: Observation, options: dict) -> float:
+    """One demonstration's second-look score: the better of two tests of the view against its
+    context, each weighing what it sees by how near it stands to where the demonstration had
+    its object (:func:`_proximity`).
+
+    * The blobs, as :func:`shortlist_scores`: the best live blob's likeness to the context's
+      times its proximity and salience.
+    * The ORB + GMS matches with the context: ``n / (n + GMS_HALF)`` for ``n`` matches, times
+      the proximity of the matched points' median on the table to the median of their
+      context ends. From the context's own viewpoint a textured object matches its context
+      well (the jenga block's print: 28-55 matches), and the matches land on the object alone,
+      where clutter touching it in the image spoils its blob's colours and moves its centroid.
+    """
+    from litebot.lifting import lift_matches
+
+    blobs = describe_blobs(view, **_blob_options(options))
+    if len(blobs) == 0 or len(entry["colour"]) == 0:
+        return 0.0
+    near_m = options.get("near_m", NEAR_M)
+    like = np.exp(-_pair_distance(blobs.colour, blobs.shape, entry["colour"], entry["shape"]))
+    like = like ** options.get("appearance_power", APPEARANCE_POWER)
+    near = _proximity(blobs.shape, entry["shape"], near_m, blobs.nearest)
+    score = float((like * near * _salience(blobs.shape)[:, None]).max())
+    uv_v, uv_c = _gms_matches(*_orb(view), view.rgb.shape[:2], entry["orb_uv"], entry["orb_desc"],
+                              tuple(int(v) for v in entry["image_shape"]))
+    if len(uv_v) >= 3:
+        lifted = lift_matches(uv_v, uv_c, view.depth, context.depth, view.K, context.K,
+                              view.X_WC, context.X_WC, far=view.far)
+        if len(lifted) >= 3:
+            moved = np.median(lifted.p_live_W[:, :2], axis=0) - np.median(lifted.p_demo_W[:, :2], axis=0)
+            n = len(lifted)
+            score = max(score, n / (n + GMS_HALF) * float(np.exp(-np.log(2.0) * (moved @ moved) / near_m ** 2)))
+    return score
+
+
+def confirm(corpus, ranking: Ranking, views: Dict[str, Observation], **options) -> Ranking:
+    """Re-rank the leading demonstrations of a classical ``ranking`` on second looks: each
+    from its own start pose, where its context was captured (thesis 3.2.4).
+
+    The first look, from above the middle of every start pose, sees each object from afar and
+    often cut by the image's border or touching another in the image (a jenga block beside a
+    duck scored as the mug); it chooses well among the unlikely but ranks the leaders poorly.
+    A second look from a demonstration's start pose moved by how far its object seems to have
+    moved (:meth:`litebot.bot.LiteBot.second_look_pose`) sees the object as its context saw
+    it, so what the object is, how near it stands to where that demonstration had it and how
+    central and whole it is in view compare like with like (:func:`_second_look`).
+
+    Parameters
+    ----------
+    corpus : Corpus, list of Demonstration, str or Path
+    ranking : Ranking
+        From :func:`retrieve` with ``method="classical"``.
+    views : dict of str -> Observation
+        A capture for each demonstration to re-rank, from its start pose (``context.X_WE``)
+        or near it.
+    **options
+        ``near_m``, ``appearance_power``, ``cluster_m``, ``min_area_m2``, ``margin_m``, as
+        :func:`retrieve`.
+
+    Returns
+    -------
+    Ranking
+        The demonstrations of ``views`` first, by their second-look score (best first), then
+        the rest in their first order with their first scores scaled below the last of those;
+        ``detail["confirm"]`` maps each looked-at name to its second-look score.
+    """
+    if ranking.method != "classical":
+        raise RetrievalError(f"confirm re-ranks a classical ranking, not {ranking.method!r}")
+    t_start = time.perf_counter()
+    corpus = _as_corpus(corpus)
+    demos = {d.name: d for d in (corpus.demos if isinstance(corpus, Corpus) else corpus)}
+    unknown = sorted(set(views) - set(demos))
+    if unknown:
+        raise RetrievalError(f"no demonstrations named {unknown} in the corpus to confirm")
+    folders = _demo_folders(corpus) if isinstance(corpus, Corpus) else {}
+    looked = [n for n in ranking.names if n in views]
+    entries, _ = _entries([demos[n] for n in looked], folders, "classical", options)
+    second = {}
+    for name, entry in zip(looked, entries):
+        second[name] = _second_look(views[name], entry, demos[name].context, options)
+    first = sorted(looked, key=lambda n: -second[n])
+    rest = [n for n in ranking.names if n not in views]
+    floor = min(second.values()) if second else 1.0
+    top = max((ranking.score_of(n) for n in rest), default=0.0)
+    scale = 0.999 * floor / top if top > 0 else 0.0
+    names = tuple(first + rest)
+    scores = np.array([second[n] for n in first] + [ranking.score_of(n) * scale for n in rest])
+    seconds = dict(ranking.seconds, confirm=time.perf_counter() - t_start)
+    detail = dict(ranking.detail or {}, confirm=second, first_look=dict(zip(ranking.names,
+                                                                              map(float, ranking.scores))))
+    return Ranking(ranking.method, names, scores, seconds, _low_message("classical", names, scores),
+                   detail)
 
 
 def stack_entries(entries: List[dict]):
@@ -696,7 +821,8 @@ def _classical(live, entries, seconds, options):
                                     options.get("appearance_power", APPEARANCE_POWER),
                                     return_blobs=True)
     seconds["shortlist"] = time.perf_counter() - t0
-    detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {}}
+    detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {},
+              "shift": _shifts(blobs, shape, owner, which)}
     if not options.get("rerank", True) or len(blobs) == 0:
         return short, detail
     t0 = time.perf_counter()
@@ -717,7 +843,7 @@ def _classical(live, entries, seconds, options):
         n = _gms_count(uv_l, d_l, live.rgb.shape[:2], e["orb_uv"], e["orb_desc"],
                        tuple(int(v) for v in e["image_shape"]))
         detail["gms"][int(i)] = n
-        scores[i] += beta * n / (n + 20.0)
+        scores[i] += beta * n / (n + GMS_HALF)
     seconds["rerank"] = time.perf_counter() - t0
     return scores, detail
 

@@ -245,3 +245,47 @@ def test_keyframes_out_of_the_simulated_arms_reach_are_refused_without_moving(co
         np.testing.assert_allclose(world.robot.joints(), q, atol=1e-9)
     assert not check and check.keyframe == 2 and check.known
     assert "keyframe 2 at [0.95, 0.025, 0.48] m is out of reach" in check.message
+
+
+def test_second_looks_visit_the_leaders_start_poses_the_leaders_last(corpus, monkeypatch):
+    """The run looks, then visits the runner-up's start pose and the leader's, capturing at
+    each, before the alignment starts from the leader's; a start pose the arm refuses is left
+    out, and the thesis preset (whose retrieval is its own) makes no second look."""
+    import litebot.retrieval
+    from litebot.robot import MoveRefused
+
+    class Looks(FakeArm):
+        def __init__(self, refuse_start=None, **kw):
+            super().__init__(**kw)
+            self.captures, self.refuse_start = [], refuse_start
+
+        def move_to(self, X_WE, steps=None):
+            if self.refuse_start is not None and np.allclose(X_WE, self.refuse_start):
+                raise MoveRefused("not there")
+            super().move_to(X_WE, steps)
+
+        def capture(self):
+            self.captures.append(self.X.copy())
+            return "capture"
+
+    _aligned_in_place(monkeypatch)
+    first = litebot.retrieval.Ranking("classical", ("lego", "mug", "ball"), np.array([0.5, 0.4, 0.1]), {})
+    monkeypatch.setattr(litebot.retrieval, "retrieve", lambda *a, **k: first)
+    got = {}
+
+    def fake_confirm(corpus_, ranking, views):
+        got["views"] = sorted(views)
+        return litebot.retrieval.Ranking("classical", ("mug", "lego", "ball"), np.array([0.9, 0.2, 0.1]), {})
+
+    monkeypatch.setattr(litebot.retrieval, "confirm", fake_confirm)
+    bot = LiteBot(corpus, preset("default"))
+    arm = Looks()
+    result = bot.run(arm)
+    starts = [corpus[n].context.X_WE for n in ("mug", "lego")]  # runner-up first, leader last
+    np.testing.assert_allclose(np.array(arm.captures[1:]), np.array(starts))
+    assert got["views"] == ["lego", "mug"] and result.demo == "mug" and "confirm" in result.timings
+    np.testing.assert_allclose(arm.moves[-len(corpus["mug"].keyframes) - 1], corpus["mug"].context.X_WE)
+    refusing = Looks(refuse_start=corpus["lego"].context.X_WE)
+    bot.run(refusing)
+    assert got["views"] == ["mug"] and len(refusing.captures) == 2
+    assert preset("thesis").confirm_top == 1

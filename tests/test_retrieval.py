@@ -218,3 +218,52 @@ def test_gms_does_not_let_a_textured_distractor_outvote_the_object_meant(corpus)
     assert same.names[0] == "jenga", (same.names, same.detail["gms"])
     # the shortlist itself is the same: only the re-rank differs
     assert np.allclose(every.detail["shortlist"], same.detail["shortlist"])
+
+
+def test_second_looks_rank_the_leaders_again_and_keep_the_rest_below(corpus, lives):
+    """:func:`confirm` puts the demonstrations looked at first, by their second-look scores, and
+    the others after in their first order; it refuses names the corpus lacks and rankings of
+    another method, naming them."""
+    from litebot.retrieval import Ranking, confirm
+
+    first = retrieve(corpus, lives["mug", "look"])
+    # Table 4.1's mug moved 5 cm along y: the first look says how far, from blob to blob
+    np.testing.assert_allclose(first.detail["shift"]["mug"], [0.0, 0.05], atol=0.01)
+    # the mug and the lego seen again, each from its own start pose: the mug's view has a mug
+    views = {"mug": lives["mug", "demo"], "lego": lives["mug", "look"]}
+    again = confirm(corpus, first, views)
+    assert again.names[:2] == ("mug", "lego") and set(again.detail["confirm"]) == {"mug", "lego"}
+    assert list(again.names[2:]) == [n for n in first.names if n not in views]
+    assert np.all(np.diff(again.scores) <= 0) and again.scores[1] > again.scores[2]
+    assert again.detail["first_look"] == dict(zip(first.names, map(float, first.scores)))
+    with pytest.raises(RetrievalError, match=r"no demonstrations named \['teapot'\]"):
+        confirm(corpus, first, {"teapot": lives["mug", "demo"]})
+    with pytest.raises(RetrievalError, match="not 'dino'"):
+        confirm(corpus, Ranking("dino", first.names, first.scores, {}), views)
+
+
+def test_second_looks_find_the_jenga_block_beside_a_duck():
+    """A jenga block moved 7 cm with a rubber duck touching it in the look image (a scene of
+    our own, in no suite): from the look, the two are one blob that scores as the mug. From
+    near the jenga's and the mug's own start poses (each moved by how far the first look saw
+    its object moved) the block's print matches the jenga's context, and the second looks
+    choose it. The first look's leader is visited last: the arm ends at the mug's second-look
+    pose (the run then moves on to the jenga's start pose)."""
+    from litebot import LiteBot, preset
+    from litebot.scenes import parse_trial
+    from litebot.sim import World
+
+    corpus = load_corpus(DEMOS)
+    spec = {"id": "jenga-duck", "task": "jenga",
+            "objects": [{"name": "jenga", "position": [0.36, -0.05, 0.45], "euler": [0, 0, 2.3]}],
+            "clutter": [{"name": "duck", "position": [0.465, -0.085, 0.46], "euler": [0, 0, -1.0]}]}
+    bot = LiteBot(corpus, preset("default"))
+    with World.from_trial(parse_trial(spec), image_size=512, arm_visuals=False) as world:
+        world.move_to(bot.look_pose())
+        first = bot.choose(world.capture())
+        again = bot.confirm(world, first)
+        X_end = world.ee_pose()
+    assert first.best == "mug" and first.names[1] == "jenga", first.names
+    assert again.best == "jenga" and again.detail["confirm"]["jenga"] > 2 * again.detail["confirm"]["mug"]
+    X_mug = bot.second_look_pose("mug", first.detail["shift"]["mug"])
+    np.testing.assert_allclose(X_end[:3, 3], X_mug[:3, 3], atol=0.002)
