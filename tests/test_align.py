@@ -157,23 +157,28 @@ def test_a_small_view_error_does_not_stop_the_loop_while_the_estimate_says_move(
 
 
 def test_a_symmetric_lego_keeps_one_yaw_through_the_loop():
-    """A lego moved 9 cm and turned -63 deg (a scene of our own): its studs fit every 90 degrees,
-    and without a prior the ICP fan's winner flipped between them capture by capture, so the arm
-    never settled (8 iterations, the grasp missed); preferring the yaw the arm has already made,
-    the loop converges in two or three."""
+    """A lego moved 5 cm and turned -62 deg (a scene of our own): its studs fit every 90
+    degrees, and without a prior the estimate's yaw flipped between them capture by capture, so
+    the arm never settled (eight iterations); preferring the yaw the arm has already made (among
+    the ICP fan's equal fits, and the symmetric twin nearer it, ``twin_deg``), the loop
+    converges in two or three and the lego is picked up."""
     from dataclasses import replace
 
     from litebot import LiteBot, load_corpus, preset
 
     corpus = load_corpus("data/demos")
     runs = {}
-    for label, prefer in (("off", 0.0), ("on", EstimateConfig().prefer_prior_m)):
+    for label, prefer, twin in (("off", 0.0, 0.0), ("on", EstimateConfig().prefer_prior_m,
+                                                       EstimateConfig().twin_deg)):
         config = preset("default")
-        config = config.replace(estimate=replace(config.estimate, prefer_prior_m=prefer))
-        with _world("lego", (0.53, -0.05), -1.1) as world:
+        config = config.replace(estimate=replace(config.estimate, prefer_prior_m=prefer,
+                                                 twin_deg=twin))
+        with _world("lego", (0.593, -0.04), -1.09) as world:
             result = LiteBot(corpus, config).run(world, demo="lego")
-            runs[label] = (bool(world.check("lego")), len(result.align.iterations))
-    assert runs["off"][0] is False and runs["on"][0] and runs["on"][1] <= 3, runs
+            runs[label] = (result.align.converged, len(result.align.iterations),
+                           bool(world.check("lego")))
+    assert not runs["off"][0] and runs["off"][1] == AlignConfig().max_iterations, runs
+    assert runs["on"][0] and runs["on"][1] <= 3 and runs["on"][2], runs
 
 
 def test_noisy_depth_stops_the_loop_where_estimate_and_view_agree(monkeypatch):
