@@ -69,7 +69,7 @@ def time_frames(world, frames):
 VARIANTS = (("egl", True, True), ("egl", True, False), ("egl", False, True), ("egl", False, False),
             ("tiny", True, False), ("tiny", False, False))
 #: World's defaults, whose EGL and TinyRenderer frames the agreement table compares
-DEFAULTS = (("egl", True, True), ("tiny", True, False))
+DEFAULTS = (("egl", True, False), ("tiny", True, False))
 
 
 def measure(size, variant, frames, X_WE):
@@ -135,7 +135,7 @@ def main(argv=None):
     agree = compare_renderers(last["egl"], last["tiny"], scenery_ids=scenery)
     n = args.agreement_size
     print(f"\n# EGL against TinyRenderer at {n}x{n}, same pose, World's defaults (whole arm, "
-          f"EGL's shadow pass on)\n")
+          f"EGL's shadow pass off)\n")
     print("| measure | value |")
     print("|---|---|")
     print(f"| depth, all valid pixels: max / median abs diff | {agree.depth_max_mm:.2f} / "

@@ -382,8 +382,8 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
                                            renderer=getattr(config, "renderer", "auto"),
                                            light_direction=perturbation.light, table=table,
                                            segmentation=getattr(config, "needs_segmentation", True),
-                                           # no pictures: only the wrist looks (its view
-                                           # loses links 3-7's shadow, litebot.sim.urdfs)
+                                           # no pictures: only the wrist looks, and it
+                                           # never sees links 3-7 (litebot.sim.urdfs)
                                            arm_visuals=False)
             if not world.settle_report.get(trial.task, {}).get("on_table", True):
                 record["failure"] = FELL_OFF
