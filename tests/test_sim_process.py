@@ -3,6 +3,7 @@ type, a child that is gone when closed, and the memory that moves out of the cal
 
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -143,3 +144,20 @@ def test_the_peak_can_start_afresh():
     before = peak_rss_mib()
     assert reset_peak_rss()  # Linux; the figure would otherwise span the process's life
     assert peak_rss_mib() < before - 250
+
+
+def test_no_pybullet_greeting_reaches_stderr():
+    """PyBullet prints "pybullet build time: ..." to stderr at its first import in a process;
+    neither the caller importing ``litebot.sim`` nor a world's own process lets it through (it
+    broke ``litebot eval``'s progress bar once a trial). An error still reaches stderr."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom litebot.sim.process import WorldProcess\n"
+            "with WorldProcess(image_size=32) as w:\n    w.capture()\n"
+            "print('after', file=sys.stderr)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         cwd=str(Path(__file__).resolve().parents[1]))
+    assert out.returncode == 0, out.stderr
+    assert "build time" not in out.stderr and "build time" not in out.stdout, out.stderr
+    assert "after" in out.stderr

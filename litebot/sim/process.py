@@ -426,15 +426,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    # PyBullet greets every import on stderr ("pybullet build time: ..."); the caller has seen
-    # it once already, so the child imports it with stderr closed for that moment
-    _saved = os.dup(2)
-    with open(os.devnull, "w") as _null:
-        os.dup2(_null.fileno(), 2)
-    try:
-        # the package's copy of this module, so what crosses the pipe names litebot.sim.process
-        from litebot.sim import process
-    finally:
-        os.dup2(_saved, 2)
-        os.close(_saved)
+    # the package's copy of this module, so what crosses the pipe names litebot.sim.process
+    # (importing litebot.sim silenced PyBullet's greeting: litebot.sim._import_pybullet_quietly)
+    from litebot.sim import process
     sys.exit(process.main())
