@@ -156,7 +156,8 @@ class Iteration:
     step : ndarray of shape (4, 4)
         The move taken after this capture, ``X_WE_next X_WE^-1`` (identity when none).
     decided : str
-        What decided the estimate (``"keypoints"``, ``"icp"``, or ``""``).
+        What decided the estimate: ``"keypoints"``, ``"icp"``, ``"hypotheses"``, ``"slid"``,
+        ``"turned"``, ``"symmetric"`` or ``""`` (:attr:`MotionEstimate.decided` says each).
     seconds : dict of str -> float
         Wall time of each stage: capture, the estimate's stages, move.
     estimate : MotionEstimate
@@ -254,19 +255,6 @@ def clipped_step(X_from: np.ndarray, X_to: np.ndarray, max_step_m: float,
 
 def _to_frame(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
     return p_B @ X_AB[:3, :3].T + X_AB[:3, 3]
-
-
-def camera_error_mm(X_motion: np.ndarray, p_W_demo: np.ndarray, X_WC_demo: np.ndarray,
-                    X_WC_live: np.ndarray) -> float:
-    """Mean distance between demo-object points seen from the live and the demo camera, mm.
-
-    ``p_C_demo = X_WC_demo^-1 p``, ``p_C_live = X_WC_live^-1 X_motion p`` for the demo object's
-    points ``p`` (demo world frame, shape (N, 3), metres). Zero exactly when the live camera stands
-    to the live object as the demo camera stood to the demo object (3.5).
-    """
-    p_C_demo = _to_frame(np.linalg.inv(X_WC_demo), p_W_demo)
-    p_C_live = _to_frame(np.linalg.inv(X_WC_live) @ X_motion, p_W_demo)
-    return float(1000.0 * np.linalg.norm(p_C_live - p_C_demo, axis=1).mean())
 
 
 def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation,

@@ -19,7 +19,7 @@ import numpy as np
 
 from .demo import Demonstration, make_meta
 from .robot import Observation, Robot
-from .rotations import axis_angle_to_quat, matrix_to_pose, quat_to_matrix
+from .rotations import axis_angle_to_quat, quat_to_matrix
 
 AXES = {"x": 0, "y": 1, "z": 2}
 DEFAULT_TRANSLATE_M = 0.02
@@ -394,12 +394,6 @@ def replay(demo: Demonstration, robot: Robot, steps: int = REPLAY_STEPS, from_co
     reached = np.stack(reached)
     errors = np.linalg.norm(reached[:, :3, 3] - poses[:, :3, 3], axis=1)
     return ReplayResult(reached=reached, errors_m=errors, final_X_WE=reached[-1].copy())
-
-
-def pose_summary(X_WE: np.ndarray) -> str:
-    """A one-line description of a pose: position in metres, quaternion [x, y, z, w]."""
-    position, quat = matrix_to_pose(X_WE)
-    return f"p = {np.round(position, 3).tolist()} m, q = {np.round(quat, 3).tolist()}"
 
 
 def perform(recorder: Recorder, line: str):
