@@ -4,8 +4,9 @@
 
 1. *Look.* Capture one wrist image from the configured look pose (above the middle of the
    demonstrations' start poses unless ``config.look_pose`` says otherwise) and rank the corpus
-   against it (:func:`litebot.retrieval.retrieve`, 3.4); then visit the start poses of the
-   ``config.confirm_top`` leaders, capture from each, and rank them again on those second looks
+   against it (:func:`litebot.retrieval.retrieve`, 3.4); then take a second look at each of the
+   ``config.confirm_top`` leaders, from its start pose moved by how far its object seems to have
+   moved (:meth:`LiteBot.second_look_pose`), and rank them again on those
    (:func:`litebot.retrieval.confirm`). With ``retrieval="fixed"`` the demonstration is named
    instead, as in the thesis's own memory test (4.3), and no look capture is taken.
 2. *Align.* Move to the chosen demonstration's start pose (where its context was captured) and
@@ -84,10 +85,11 @@ class Config:
         Row-major X_WE of the look capture; None: above the middle of the demonstrations'
         start poses (:meth:`LiteBot.look_pose`).
     confirm_top : int
-        Classical retrieval only: the arm visits the start pose of each of this many leading
-        demonstrations, captures there, and they are ranked again on those second looks
-        (:func:`litebot.retrieval.confirm`); the leader is visited last, so the run goes on
-        from its start pose when it stays the choice. 1 or less: the first look decides.
+        Classical retrieval only: the arm takes a second look at each of this many leading
+        demonstrations, from its start pose moved by how far the first look saw its object
+        move (:meth:`LiteBot.second_look_pose`), and they are ranked again on those
+        (:func:`litebot.retrieval.confirm`); the leader is looked at last. 1 or less: the
+        first look decides.
     renderer : {"auto", "egl", "tiny"}
         Renderer of the simulated world (what the corpus must have been recorded with).
     image_size : int
@@ -443,7 +445,7 @@ class LiteBot:
         the start pose itself where that is out of the arm's reach). A pose the arm refuses
         all the same is left out (its demonstration keeps its first-look place after the
         others)."""
-        names = [n for n in ranking.names[:max(0, self.config.confirm_top)]]
+        names = ranking.names[:max(0, self.config.confirm_top)]
         if len(names) < 2:
             return ranking
         from .retrieval import confirm

@@ -905,13 +905,13 @@ def _wrap(angle: float) -> float:
     return float(np.angle(np.exp(1j * angle)))
 
 
-def _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior):
+def _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior, share=None):
     """``chosen`` turned by a quarter, a half or three quarters of a turn about the vertical
     through the live object's centre, nearest the ``prior``'s yaw first, refined by ICP: the
     first that fits as well (``config.keypoint_tolerance_m``), contradicts the captures no more
     (:func:`free_space_share`) and ends nearer the prior's yaw, or None (see
     ``EstimateConfig.twin_deg``). Nothing is tried when ``chosen`` turns within ``twin_deg``
-    of the prior."""
+    of the prior. ``share`` is ``chosen``'s :func:`free_space_share` when the caller has it."""
     if prior is None or not chosen or not config.twin_deg or len(src) < 10 or len(dst) < 10:
         return None
     yaw_prior = planar_yaw(prior[:3, :3])
@@ -919,7 +919,6 @@ def _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior):
     if abs(gap) <= np.radians(config.twin_deg):
         return None
     centre = _transform(chosen.X, src).mean(axis=0)
-    share = None
     for turn in sorted((k * np.pi / 2 for k in (1, 2, 3)), key=lambda t: abs(_wrap(gap + t))):
         if abs(_wrap(gap + turn)) >= abs(gap):
             break
@@ -1017,7 +1016,7 @@ def _line_hypotheses(src: np.ndarray, dst: np.ndarray, part_m: float,
     yaws = [base, base + np.pi]
     if prior is not None:
         turn = planar_yaw(prior[:3, :3])
-        yaws = [min(yaws, key=lambda a: abs(np.angle(np.exp(1j * (a - turn)))))]
+        yaws = [min(yaws, key=lambda a: abs(_wrap(a - turn)))]
     out = []
     for yaw in yaws:
         c, s = np.cos(yaw), np.sin(yaw)
@@ -1225,7 +1224,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
                                     fg_live, demo.foreground, config, counts, residuals,
                                     repeated=demo.parts > 1, prior=prior)
     if demo.parts == 1 and decided in ("keypoints", "icp", "hypotheses"):
-        twin = _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior)
+        twin = _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior,
+                                residuals.get("free_space"))
         if twin is not None:
             chosen, decided = twin, "symmetric"
     if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest

@@ -346,7 +346,13 @@ def _proximity(live_shape: np.ndarray, shape: np.ndarray, near_m, nearest=None) 
             if live_shape[i, 3] > 0 and len(points):  # log parts > 0: more than one part
                 gaps = ((points[:, None, :] - shape[None, :, 7:9]) ** 2).sum(-1)
                 d2[i] = np.minimum(d2[i], gaps.min(axis=0))
-    return np.exp(-np.log(2.0) * d2 / near_m ** 2)
+    return _halving(d2, near_m)
+
+
+def _halving(d2, near_m: float):
+    """1 at no distance, 1/2 at ``near_m``: ``2 ** -(d / near_m) ** 2`` of squared distances
+    ``d2`` (metres squared), array or float."""
+    return np.exp(-np.log(2.0) * np.asarray(d2) / near_m ** 2)
 
 
 def shortlist_scores(live: BlobDescriptor, colour: np.ndarray, shape: np.ndarray,
@@ -739,7 +745,7 @@ def _second_look(view: Observation, entry: dict, context: Observation, options: 
         if len(lifted) >= 3:
             moved = np.median(lifted.p_live_W[:, :2], axis=0) - np.median(lifted.p_demo_W[:, :2], axis=0)
             n = len(lifted)
-            score = max(score, n / (n + GMS_HALF) * float(np.exp(-np.log(2.0) * (moved @ moved) / near_m ** 2)))
+            score = max(score, n / (n + GMS_HALF) * float(_halving(moved @ moved, near_m)))
     return score
 
 
