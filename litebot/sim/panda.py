@@ -24,6 +24,7 @@ import pybullet_data
 from ..robot import MoveRefused, Reach
 from ..rotations import matrix_to_pose, pose_to_matrix, quat_angle_between, quat_slerp
 from .urdfs import wrist_panda_urdf
+from .zero_pages import zero_pages_released
 
 ARM_JOINTS = tuple(range(7))
 FINGER_JOINTS = (9, 10)
@@ -150,7 +151,8 @@ class PandaKinematics:
     """
 
     def __init__(self, rest=REST):
-        self.client = p.connect(p.DIRECT)
+        with zero_pages_released() as self.released:  # ~19 MiB of a DIRECT client's 30
+            self.client = p.connect(p.DIRECT)
         self.body = _load_panda(self.client, shapes=False)
         self.rest = np.asarray(rest, dtype=float)
         _set_joints(self.body, self.client, self.rest)

@@ -27,6 +27,7 @@ from ..rotations import euler_xyz_to_quat, pose_to_matrix
 from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
 from . import objects as _objects
 from .panda import Panda
+from .zero_pages import zero_pages_released
 
 TABLE_POSITION = [0.6, 0.0, -0.2]
 TABLE_TOP_Z = 0.426  # metres: where objects rest (measured from the table's AABB)
@@ -237,8 +238,10 @@ class World(Closeable):
             raise RendererError(_EGL_BUSY.format(busy.client) + (
                 "Close that world first, pass renderer='tiny', or run this one in a process of "
                 "its own (litebot.sim.process.WorldProcess)."))
-        with _quiet_stdout():
+        self.memory_released_mib = 0.0
+        with _quiet_stdout(), zero_pages_released() as released:
             self.client = p.connect(p.GUI if gui else p.DIRECT)
+        self.memory_released_mib += released.mib
         try:
             self._build(gui, renderer, busy, table, time_step, light_direction, segmentation,
                         arm_visuals, shadow_pass)
@@ -260,7 +263,9 @@ class World(Closeable):
                 RendererFallbackWarning, stacklevel=_outside_package_stacklevel())
         elif renderer in ("auto", "egl"):
             # the plugin must come before any URDF, else frames come out blank
-            plugin = _load_egl(self.client)
+            with zero_pages_released() as released:  # the 136 MiB vertex buffer it zero-fills
+                plugin = _load_egl(self.client)
+            self.memory_released_mib += released.mib
             if plugin is not None:
                 self.renderer = "egl"
                 _EGL_OWNER = weakref.ref(self)
@@ -287,6 +292,7 @@ class World(Closeable):
         self.table_style = table
         self.robot = Panda(self.client, arm_visuals=arm_visuals)
         self.arm_visuals = self.robot.arm_visuals
+        self.memory_released_mib += self.robot.kin.released.mib
         # The arm stands at the table's edge, its shoulder below the table top: the thesis's layout.
         # Its base and first links would otherwise scrape the edge and stall joint 1 (seen with the
         # hand low over the far side), so they do not collide with the table they are clamped to.
