@@ -22,12 +22,31 @@ the simulator's task check. What is measured:
   yaw is meaningless, shown as n/a).
 
 Ground truth is read here only, on the simulator's side: the pipeline never sees it.
+
+Side by side with another commit::
+
+    .venv/bin/python benchmarks/align.py --ab REF [--repeats 3] [--suite data/suites/thesis.json]
+
+checks ``REF`` (a commit, branch or tag) out into a temporary git worktree and starts two
+worker processes, one importing this checkout's ``litebot`` and one the worktree's, each with
+its own ``data/demos`` and suite. They run each trial in turn, as ``litebot eval`` does
+(``litebot.evaluate.run_trial``: the world in a process of its own, the default preset), one at
+a time so that they never share the two cores. The order alternates every trial (this, ref;
+ref, this; ...), so that a machine that drifts in speed falls on both alike. It prints each
+trial's align time for both, the median over every trial and repeat for each, the ratio of
+the medians (``ref / this``: above 1, this checkout aligns faster) and the machine's speed probe
+before and after. Success is printed too: a speed-up that loses trials is no speed-up.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -83,13 +102,126 @@ def run_trial(bot, trial, X_WO_demo, size: int) -> dict:
             "errors_mm": [round(float(e), 2) for e in a.errors_mm]}
 
 
+# -- side by side with another commit ----------------------------------------------------------
+
+def _worker(tree: str, suite: str, preset: str) -> int:
+    """``--worker``: run trial ids read from stdin with ``tree``'s litebot; one JSON line each."""
+    sys.path.insert(0, tree)
+    import litebot
+    from litebot import evaluate
+    from litebot.scenes import load_suite
+
+    if not Path(litebot.__file__).resolve().is_relative_to(Path(tree).resolve()):
+        raise SystemExit(f"the worker for {tree} imported litebot from {litebot.__file__}")
+    trials = load_suite(Path(tree) / suite)
+    demos = str(Path(tree) / "data/demos")
+    poses = evaluate.demo_object_poses()
+    run = evaluate.RunSpec(preset)
+    print(json.dumps({"ready": litebot.__file__}), flush=True)
+    for line in sys.stdin:
+        out = evaluate.run_trial(trials[line.strip()], run, demos, poses)
+        t = out["trial"]
+        print(json.dumps({k: t.get(k) for k in ("id", "success", "align_seconds", "iterations")}), flush=True)
+    return 0
+
+
+class _Side:
+    """One worker process of :func:`ab` and the rows it answered."""
+
+    def __init__(self, name: str, tree: Path, suite: str, preset: str):
+        self.name, self.rows = name, {}
+        self.proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--worker", str(tree), "--suite", suite,
+             "--preset", preset], cwd=tree, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONPATH": str(tree)})
+        self.ready = json.loads(self._line())["ready"]
+
+    def _line(self) -> str:
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit(f"the {self.name} worker exited with code {self.proc.wait()}")
+        return line
+
+    def run(self, trial: str) -> dict:
+        self.proc.stdin.write(trial + "\n")
+        self.proc.stdin.flush()
+        row = json.loads(self._line())
+        self.rows.setdefault(trial, []).append(row)
+        return row
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+def ab(ref: str, suite: str, trials, repeats: int, preset: str = "default") -> dict:
+    """Interleave this checkout and ``ref`` trial by trial; print and return the figures."""
+    from litebot.evaluate import speed_probe_ms
+
+    sha = subprocess.run(["git", "rev-parse", "--short", ref], cwd=ROOT, check=True, text=True,
+                         capture_output=True).stdout.strip()
+    tmp = Path(tempfile.mkdtemp(prefix="litebot-ab-"))
+    tree = tmp / sha
+    subprocess.run(["git", "worktree", "add", "--detach", "-q", str(tree), sha], cwd=ROOT, check=True)
+    sides = []
+    try:
+        probes = [speed_probe_ms()]
+        sides = [_Side("this", ROOT, suite, preset), _Side(sha, tree, suite, preset)]
+        ids = list(trials) or list(_suite_ids(ROOT / suite))
+        n = 0
+        for r in range(repeats):
+            for tid in ids:
+                order = sides if n % 2 == 0 else sides[::-1]
+                n += 1
+                got = {s.name: s.run(tid) for s in order}
+                print(f"{r + 1}/{repeats} {tid:12s} " + "  ".join(
+                    f"{name} {row['align_seconds']:.3f} s {'ok' if row['success'] else 'FAIL'}"
+                    for name, row in got.items()), flush=True)
+        probes.append(speed_probe_ms())
+    finally:
+        for s in sides:
+            s.close()
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
+        shutil.rmtree(tmp, ignore_errors=True)
+    medians = {s.name: float(np.nanmedian([row["align_seconds"] for rows in s.rows.values() for row in rows]))
+               for s in sides}
+    wins = {s.name: sum(row["success"] for rows in s.rows.values() for row in rows) for s in sides}
+    total = sum(len(rows) for rows in sides[0].rows.values())
+    ratio = medians[sha] / medians["this"]
+    print(f"align median: this {medians['this']:.3f} s ({wins['this']}/{total} succeeded), "
+          f"{sha} {medians[sha]:.3f} s ({wins[sha]}/{total}); ratio {sha} / this = {ratio:.2f}")
+    print(f"machine speed probe: {probes[0]:.0f} ms before, {probes[1]:.0f} ms after "
+          f"(litebot.evaluate.speed_probe_ms)")
+    return {"ref": sha, "medians": medians, "successes": wins, "trials": total, "ratio": ratio,
+            "probe_ms": probes, "rows": {s.name: s.rows for s in sides}}
+
+
+def _suite_ids(path: Path):
+    from litebot.scenes import load_suite
+
+    return [t.id for t in load_suite(path)]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=1)
-    ap.add_argument("--trials", default=",".join(TRIALS))
+    ap.add_argument("--trials", default=None,
+                    help=f"comma-separated trial ids (default {','.join(TRIALS)}; with --ab, every trial)")
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--json", help="write the rows to this file")
+    ap.add_argument("--ab", metavar="REF", help="run side by side with this commit (see above)")
+    ap.add_argument("--suite", default="data/suites/thesis.json", help="with --ab: the suite, relative to each tree")
+    ap.add_argument("--preset", default="default", help="with --ab: the preset both run")
+    ap.add_argument("--worker", metavar="TREE", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.worker:
+        return _worker(args.worker, args.suite, args.preset)
+    if args.ab:
+        out = ab(args.ab, args.suite, args.trials.split(",") if args.trials else [], args.repeats, args.preset)
+        if args.json:
+            Path(args.json).write_text(json.dumps(out, indent=1, default=str))
+        return 0
+    args.trials = args.trials or ",".join(TRIALS)
 
     from litebot.bot import LiteBot, preset
     from litebot.demo import load_corpus
