@@ -630,7 +630,8 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     resume, force : bool
         Complete the sweep in ``out`` / overwrite it.
     demos : str or Path
-        The demonstration corpus (``litebot.demo.load_corpus``); workers must see it.
+        The demonstration corpus (``litebot.demo.load_corpus``); workers must see it at the same
+        absolute path (a relative one is resolved here, against this process's folder).
     limit : int, optional
         Run only the first ``limit`` trials.
     perturbation : Perturbation
@@ -681,7 +682,9 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     done = _prepare_out(out, header, resume, force)
     client, context = _parallel_context(backend, jobs, scheduler)
     todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
-    demos = str(demos)
+    # workers may start elsewhere (a Dask cluster's, in their own folders): ship a path that
+    # means the same there, not one relative to this process's working directory
+    demos = str(Path(demos).resolve())
     probe = [speed_probe_ms()]
     try:
         if todo:
