@@ -108,7 +108,8 @@ class RunSpec:
         A key of :data:`METHODS`, or None to keep the preset's own keypoint method.
     overrides : dict
         Config fields to replace, e.g. ``{"image_size": 256}``; ``"estimate.<field>"`` reaches
-        into the :class:`~litebot.estimate.EstimateConfig`.
+        into the :class:`~litebot.estimate.EstimateConfig`, ``"align.<field>"`` into the
+        :class:`~litebot.align.AlignConfig`.
     """
 
     preset: str
@@ -163,10 +164,13 @@ def make_config(run: RunSpec):
     """The ``litebot.bot.Config`` of a run."""
     bot = _bot()
     config = bot.preset(run.preset)
-    top = {k: v for k, v in run.overrides.items() if not k.startswith("estimate.")}
+    top = {k: v for k, v in run.overrides.items() if not k.startswith(("estimate.", "align."))}
     est = {k.split(".", 1)[1]: v for k, v in run.overrides.items() if k.startswith("estimate.")}
+    loop = {k.split(".", 1)[1]: v for k, v in run.overrides.items() if k.startswith("align.")}
     if top:
         config = replace(config, **top)
+    if loop:
+        config = replace(config, align=replace(config.align, **loop))
     estimate = config.estimate
     if run.method is not None:
         estimate = with_method(estimate, run.method)
@@ -939,7 +943,7 @@ def add_eval_parser(subparsers):
     p.add_argument("--table", default=None, choices=("wood", "grey"),
                    help="the table's look in every trial (default: the corpus's, else wood)")
     p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a Config field for every run (estimate.<field> for EstimateConfig)")
+                   help="override a Config field for every run (estimate.<field> for EstimateConfig, align.<field> for AlignConfig)")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=cmd_eval)
     return p

@@ -197,6 +197,16 @@ def test_methods_modify_the_preset(tmp_path):
     assert evaluate.method_name(evaluate.make_config(evaluate.RunSpec("thesis")).estimate) == "orb+gms+filter"
 
 
+def test_overrides_reach_the_config_the_estimate_and_the_loop():
+    config = evaluate.make_config(evaluate.RunSpec("default", None, {
+        "image_size": 256, "estimate.n_yaw": 6, "align.threshold_mm": 3.5}))
+    assert (config.image_size, config.estimate.n_yaw, config.align.threshold_mm) == (256, 6, 3.5)
+    default = evaluate.make_config(evaluate.RunSpec("default"))
+    assert default.align.threshold_mm == 2.0 and default.estimate.n_yaw != 6
+    with pytest.raises(TypeError):
+        evaluate.make_config(evaluate.RunSpec("default", None, {"align.no_such_field": 1}))
+
+
 def test_fell_off_the_table_is_reported_not_counted(tmp_path, poses):
     suite = _write_suite(tmp_path / "edge.json", [
         {"id": "ball-off", "task": "ball", "objects": [{"name": "ball", "position": [0.6, 0.9, 0.45]}]},
