@@ -99,6 +99,7 @@ def cmd_run(args) -> int:
     from .demo import load_corpus
     from .sim import world_class
     from .sim.process import peak_rss_mib
+    from .transfer import motion_at
     from .viz.run import (FrameRecorder, error_curve_figure, iteration_matches_figure,
                           save_figure, write_gif)
 
@@ -155,8 +156,14 @@ def cmd_run(args) -> int:
                   f"inliers, decided {it.decided or '-'}")
         a = result.align
         print(f"  {a.reason}; align {a.align_seconds:.2f} s")
-        print("  offset: translation " + str(np.round(a.offset[:3, 3], 4).tolist()) + " m, yaw "
-              f"{np.degrees(np.arctan2(a.offset[1, 0], a.offset[0, 0])):.1f} deg")
+        cloud = bot.features(result.demo).cloud
+        if cloud is not None and len(cloud.p_W):
+            moved, turned = motion_at(a.offset, cloud.p_W.mean(axis=0))
+            print(f"  offset: the object moved {100 * moved:.1f} cm and turned {turned:+.1f} deg from "
+                  "its demonstration (at the centre of the demonstration's object points; the "
+                  "matrix is in report.json)")
+        else:
+            print(f"  offset: turned {motion_at(a.offset, np.zeros(3))[1]:+.1f} deg (the matrix is in report.json)")
     print(f"  outcome: {result.status} - {result.message}")
     print(f"  task check (simulator): {'SUCCESS' if outcome.success else 'FAILED'} - {outcome.message}")
     print(f"  memory: peak RSS {memory['peak_rss_mib']:.0f} MiB LiteBot's process"

@@ -57,6 +57,34 @@ def offset(X_WE_demo: np.ndarray, X_WE_live: np.ndarray) -> np.ndarray:
     return _rigid_pose(X_WE_live, "X_WE_live") @ np.linalg.inv(_rigid_pose(X_WE_demo, "X_WE_demo"))
 
 
+def motion_at(X_offset: np.ndarray, p_W) -> tuple:
+    """How far ``X_offset`` moves the point ``p_W`` and how far it turns about the vertical:
+    ``(distance_m, yaw_deg)``.
+
+    The offset's own translation column is its motion of the world's origin, which a turn
+    carries far (0.29 m for a mug moved 5 cm and turned 30 degrees half a metre from the arm's
+    base): at the object it is how far the object moved.
+
+    Parameters
+    ----------
+    X_offset : ndarray of shape (4, 4)
+        A rigid motion of the world, e.g. :func:`offset`.
+    p_W : array_like of shape (3,)
+        A point of the demonstration's scene, metres (the object's centre).
+
+    Examples
+    --------
+    >>> X = np.eye(4); X[:2, :2] = [[0, -1], [1, 0]]; X[:3, 3] = [0.5, -0.5, 0]  # 90 deg about (0.5, 0)
+    >>> distance, yaw = motion_at(X, [0.5, 0.0, 0.0])
+    >>> round(distance, 9), round(yaw, 6)
+    (0.0, 90.0)
+    """
+    X = _rigid_pose(X_offset, "X_offset")
+    p = np.asarray(p_W, dtype=float).reshape(3)
+    moved = X[:3, :3] @ p + X[:3, 3]
+    return float(np.linalg.norm(moved - p)), float(np.degrees(np.arctan2(X[1, 0], X[0, 0])))
+
+
 def transfer(demo_keyframes, X_WE_demo: np.ndarray, X_WE_live: np.ndarray,
              method: str = "rigid") -> np.ndarray:
     """Move a demonstration's keyframes into the live scene (thesis 3.5).

@@ -23,6 +23,13 @@ def test_run_writes_report_figures_and_gif(tmp_path, capsys):
     memory = report["memory"]
     assert memory["simulator"] == "process" and memory["simulator_peak_rss_mib"] > 50
     assert "MiB LiteBot's process" in out and "MiB the simulator's" in out
+    # how far the object moved and turned, not the offset's translation about the world origin
+    # (the mug of mug-1 moved 5 cm from its demonstration's place and turned -30 degrees)
+    import re
+    moved = re.search(r"the object moved ([\d.]+) cm and turned ([-+\d.]+) deg", out)
+    assert moved, out
+    assert abs(float(moved.group(1)) - 5.0) < 1.0 and abs(float(moved.group(2)) + 30.0) < 3.0, moved.group(0)
+    assert len(report["offset"]) == 4  # the matrix itself stays in report.json
 
 
 def test_run_bad_arguments(capsys):
