@@ -503,9 +503,9 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-#: Issue 4's measurement of brute-force matching on this project's 2-core machine, when its
-#: speed targets were set: two sets of 4,800 ORB descriptors, Hamming norm with cross-check, in
-#: 114 ms (and 5 ms at 1,000, 281 ms at 7,400 a side). :func:`speed_probe_ms` times the same.
+#: The reference speed, ms: :func:`speed_probe_ms`'s workload (cross-checked brute-force Hamming
+#: matching of two sets of 4,800 descriptors) on the 2-core machine the speed targets of
+#: ``benchmarks/`` are stated for. ``probe / REFERENCE_PROBE_MS`` is how much slower a machine runs.
 REFERENCE_PROBE_MS = 114.0
 
 
@@ -513,12 +513,12 @@ def speed_probe_ms(repeats: int = 3) -> float:
     """Median time of a fixed workload on this machine, milliseconds: OpenCV's cross-checked
     brute-force Hamming matching of two fixed sets of 4,800 random 32-byte descriptors.
 
-    Shared machines drift in speed: on this project's 2-core VM one sweep's alignment median
-    varied by 1.7 times within an hour, and the probe with it. The workload is the one issue 4
-    measured when it set the speed targets (:data:`REFERENCE_PROBE_MS`, 114 ms; brute force
-    costs the same on random as on ORB descriptors), so ``probe / REFERENCE_PROBE_MS`` says how
-    much slower than then the machine runs now, and two runs' times compare only when their
-    probes agree. Every sweep records it before and after its trials.
+    A shared machine drifts in speed (a sweep's alignment median can vary by 1.7 times within
+    an hour, and the probe with it). The workload is the one :data:`REFERENCE_PROBE_MS` was
+    timed on (brute force costs the same on random as on ORB descriptors), so
+    ``probe / REFERENCE_PROBE_MS`` says how much slower than the reference the machine runs now,
+    and two runs' times compare only when their probes agree. Every sweep records it before and
+    after its trials.
 
     Examples
     --------
