@@ -181,6 +181,44 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return X_WC
 
 
+def look_down_pose(target_xy, height: float, yaw: float, X_EC: np.ndarray) -> np.ndarray:
+    """End-effector pose ``X_WE`` pointing straight down (its z along world -z), ``height`` metres
+    above the world's z = 0 plane, placed so that the optical axis of a camera mounted at
+    ``X_EC`` passes through ``target_xy`` (where the camera looks along the hand's z, as a
+    wrist camera pointing down does).
+
+    Parameters
+    ----------
+    target_xy : (float, float)
+        Point on the table to centre in the view, metres.
+    height : float
+        End-effector height in the world, metres.
+    yaw : float
+        Rotation of the hand about the vertical, radians (0: hand x along world x).
+    X_EC : ndarray of shape (4, 4)
+        The camera's pose in the end effector's frame (its mount), metres.
+
+    Returns
+    -------
+    ndarray of shape (4, 4)
+
+    Examples
+    --------
+    >>> X_EC = np.eye(4); X_EC[:3, 3] = [0.05, 0.0, 0.0]     # a camera 5 cm along the hand's x
+    >>> X_WE = look_down_pose((0.5, 0.1), 0.6, 0.0, X_EC)
+    >>> (X_WE @ X_EC)[:2, 3].round(6).tolist(), float(X_WE[2, 3]), X_WE[:3, 2].round(6).tolist()
+    ([0.5, 0.1], 0.6, [0.0, 0.0, -1.0])
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    # a half turn about x (pointing down), then the yaw about the world's vertical
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([1.0, -1.0, -1.0])
+    offset = R @ np.asarray(X_EC, float)[:3, 3]
+    X_WE = np.eye(4)
+    X_WE[:3, :3] = R
+    X_WE[:3, 3] = [target_xy[0] - offset[0], target_xy[1] - offset[1], height]
+    return X_WE
+
+
 def pose_from_view_matrix(V: np.ndarray) -> np.ndarray:
     """Inverse of :func:`view_matrix_from_pose`: the camera pose ``X_WC`` of a view matrix."""
     return np.linalg.inv(X_CG @ np.asarray(V, dtype=float))

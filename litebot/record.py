@@ -18,7 +18,7 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from .demo import Demonstration, make_meta
-from .robot import Observation, Robot
+from .robot import MoveRefused, Observation, Robot
 from .rotations import axis_angle_to_quat, quat_to_matrix
 
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -38,15 +38,6 @@ class NoContextError(RecorderError):
 
 class NoKeyframesError(RecorderError):
     """Finishing a demonstration with no keyframes."""
-
-
-def _unreachable_errors() -> tuple:
-    # the simulator's error, when the simulator is installed; a real arm's driver would add its own
-    try:
-        from .sim.panda import UnreachableError
-    except ImportError:  # pragma: no cover - no pybullet
-        return ()
-    return (UnreachableError,)
 
 
 @dataclass(frozen=True)
@@ -153,7 +144,7 @@ class Recorder:
                 self.robot.move_to(X_WE)
             else:
                 self.robot.move_to(X_WE, steps=self.steps)
-        except _unreachable_errors() as e:
+        except MoveRefused as e:  # the simulator's UnreachableError, a real driver's own refusal
             self.message = f"{what}: not done, the arm stayed put. {e}"
             return JogResult(False, self.message, self.target.copy())
         self.target = np.array(X_WE, dtype=float)
@@ -377,8 +368,9 @@ def replay(demo: Demonstration, robot: Robot, steps: int = REPLAY_STEPS, from_co
 
     Raises
     ------
-    UnreachableError
-        From the robot, if a keyframe is out of reach (the arm stops before it).
+    MoveRefused
+        From the robot, if a keyframe is out of reach (the arm stops before it; the
+        simulator's :class:`~litebot.sim.panda.UnreachableError` is one).
     """
     from .demo import keyframes_to_poses
 

@@ -86,3 +86,23 @@ def test_bad_camera_config_is_refused(kwargs):
 def test_lift_shape_mismatch():
     with pytest.raises(ValueError, match="depth"):
         camera.lift_pixels(np.zeros((3, 2)), np.zeros(2), np.eye(3))
+
+
+def test_look_down_pose_centres_the_camera_and_matches_pybullets_rotation():
+    """The hand turned half a turn about x then yawed, checked against PyBullet's own matrix of
+    the Euler angles (pi, 0, yaw); the mounted camera's axis through the target."""
+    pybullet = pytest.importorskip("pybullet")
+    from litebot.camera import look_down_pose
+    from litebot.rotations import euler_xyz_to_quat
+
+    rng = np.random.default_rng(3)
+    X_EC = np.eye(4)
+    X_EC[:3, 3] = [0.06, -0.02, 0.03]
+    for _ in range(50):
+        xy, height, yaw = rng.uniform(-0.8, 0.8, 2), rng.uniform(0.3, 0.9), rng.uniform(-4.0, 4.0)
+        X_WE = look_down_pose(xy, height, yaw, X_EC)
+        R = np.array(pybullet.getMatrixFromQuaternion(list(euler_xyz_to_quat([np.pi, 0.0, yaw])))).reshape(3, 3)
+        np.testing.assert_allclose(X_WE[:3, :3], R, atol=1e-12)
+        X_WC = X_WE @ X_EC
+        np.testing.assert_allclose(X_WC[:2, 3], xy, atol=1e-12)
+        assert X_WE[2, 3] == height

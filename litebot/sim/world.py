@@ -21,7 +21,8 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from ..camera import CameraModel, depth_buffer_to_metres, look_at, matrix_to_gl, view_matrix_from_pose
+from ..camera import (CameraModel, depth_buffer_to_metres, look_at, look_down_pose, matrix_to_gl,
+                      view_matrix_from_pose)
 from ..robot import Observation, Reach
 from ..rotations import euler_xyz_to_quat, pose_to_matrix
 from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
@@ -539,7 +540,8 @@ def _grey_table_urdf() -> str:
 
 def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
     """An end-effector pose looking straight down, ``height`` metres above the world origin's
-    plane, placed so the wrist camera's optical axis passes through ``target_xy`` on the table.
+    plane, placed so the wrist camera's optical axis passes through ``target_xy`` on the table:
+    :func:`litebot.camera.look_down_pose` with this arm's camera mount.
 
     Parameters
     ----------
@@ -550,14 +552,7 @@ def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
     yaw : float
         Rotation of the hand about the vertical, radians (0: hand x along world x).
     """
-    R = np.array(p.getMatrixFromQuaternion(list(euler_xyz_to_quat([np.pi, 0.0, yaw])))).reshape(3, 3)
-    X_WE = np.eye(4)
-    X_WE[:3, :3] = R
-    # the camera hangs off the hand: shift the end effector so the optical axis hits the target
-    X_EC = np.linalg.inv(_X_HE) @ X_HC
-    offset = R @ X_EC[:3, 3]
-    X_WE[:3, 3] = [target_xy[0] - offset[0], target_xy[1] - offset[1], height]
-    return X_WE
+    return look_down_pose(target_xy, height, yaw, np.linalg.inv(_X_HE) @ X_HC)
 
 
 # grasp target E relative to the hand H: 10.5 cm along the hand's z (panda.urdf)
