@@ -98,7 +98,7 @@ def cmd_run(args) -> int:
     from .bot import LiteBot, dumps, preset
     from .demo import load_corpus
     from .sim import world_class
-    from .sim.process import peak_rss_mib
+    from .resources import peak_rss_mib
     from .transfer import motion_at
     from .viz.run import (FrameRecorder, error_curve_figure, iteration_matches_figure,
                           save_figure, write_gif)

@@ -35,7 +35,6 @@ import math
 import os
 import platform
 import sys
-import threading
 import time
 import traceback
 from dataclasses import asdict, dataclass, field, is_dataclass, replace
@@ -50,8 +49,9 @@ from .metrics import OBJECT_SYMMETRY, pose_error
 from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
 from .sim import SIMULATORS
 from .sim.perturb import Perturbation
-from .sim.process import peak_rss_mib as _peak_rss_mib
-from .sim.process import reset_peak_rss
+from .resources import RssSampler as _RssSampler
+from .resources import peak_rss_mib as _peak_rss_mib
+from .resources import reset_peak_rss
 
 #: The eight rows of Table 4.2: detector, GMS, the thesis's outlier filter (3.7).
 METHODS = {
@@ -199,39 +199,6 @@ def config_json(config) -> dict:
 
 
 # -- one trial, inside a worker --------------------------------------------------------------
-
-def _rss_mib() -> float:
-    """The process's resident set now, MiB (Linux /proc; falls back to the peak elsewhere)."""
-    try:
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
-    except OSError:
-        return _peak_rss_mib()
-
-
-class _RssSampler:
-    """Peak resident set of the process while a block runs, sampled every few milliseconds."""
-
-    def __init__(self, period_s: float = 0.005):
-        self.period_s, self.peak = period_s, 0.0
-        self._stop = threading.Event()
-
-    def _loop(self):
-        while not self._stop.is_set():
-            self.peak = max(self.peak, _rss_mib())
-            self._stop.wait(self.period_s)
-
-    def __enter__(self):
-        self.baseline = self.peak = _rss_mib()
-        self._thread = threading.Thread(target=self._loop, daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
-        self.peak = max(self.peak, _rss_mib())
-
 
 def _real_bot(corpus, config):
     return _bot().LiteBot(corpus, config)

@@ -125,7 +125,7 @@ def test_memory_is_reported_and_the_child_is_gone_after_close():
 
 def test_the_simulators_peak_is_its_own_not_its_parents():
     """Linux carries getrusage's ru_maxrss across fork and exec; the figure must not."""
-    from litebot.sim.process import peak_rss_mib
+    from litebot.resources import peak_rss_mib
 
     ballast = np.ones(400 * 2 ** 20 // 8)  # 400 MiB held by this process while the child starts
     with WorldProcess(DEFAULT_TRIAL, image_size=32, renderer="tiny") as robot:
@@ -137,7 +137,7 @@ def test_the_simulators_peak_is_its_own_not_its_parents():
 
 
 def test_the_peak_can_start_afresh():
-    from litebot.sim.process import peak_rss_mib, reset_peak_rss
+    from litebot.resources import peak_rss_mib, reset_peak_rss
 
     ballast = np.ones(300 * 2 ** 20 // 8)
     del ballast

@@ -27,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import mmap
 import os
-import resource
 import secrets
 import shutil
 import subprocess
@@ -42,6 +41,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..resources import peak_rss_mib
 from ..robot import Observation, Reach
 from ..scenes import DEFAULT_TRIAL, Trial
 from .world import Closeable
@@ -49,26 +49,6 @@ from .world import Closeable
 
 class SimProcessError(RuntimeError):
     """The simulator's process failed to start, died, or raised an error that cannot cross the pipe."""
-
-
-def peak_rss_mib() -> float:
-    """This process's peak resident set so far, MiB.
-
-    Linux: ``VmHWM`` of /proc/self/status, the high-water mark of the current program image.
-    Not ``getrusage``'s ``ru_maxrss``: Linux carries that across fork and exec, so a freshly
-    started simulator (or joblib worker) would report its parent's size at the fork as its own
-    (seen: a 60 MiB simulator reporting the 480 MiB of the process that started it). Elsewhere
-    ``ru_maxrss``.
-    """
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024  # kB
-    except OSError:
-        pass
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / 2 ** 20 if sys.platform == "darwin" else peak / 1024  # bytes on macOS, KiB on Linux
 
 
 def _accept(listener, proc, timeout_s: float):
@@ -85,19 +65,6 @@ def _accept(listener, proc, timeout_s: float):
             return listener.accept()
     proc.kill()
     raise SimProcessError(f"the simulator process did not connect within {timeout_s:.0f} s")
-
-
-def reset_peak_rss() -> bool:
-    """Start this process's peak resident set afresh from what it holds now (Linux: writing 5 to
-    /proc/self/clear_refs resets ``VmHWM``), so a later :func:`peak_rss_mib` is the peak of what
-    ran since. Returns False where that cannot be done (the peak then spans the process's life).
-    """
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
 
 
 #: The arrays of an Observation that travel through the shared frame buffer, not the socket.
