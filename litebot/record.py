@@ -131,7 +131,7 @@ class Recorder:
         self.rotate_step = float(rotate_step)
         self.steps = steps
         self.target = np.array(robot.ee_pose(), dtype=float)
-        self.gripper = int(bool(getattr(robot, "gripper_closed", False)))
+        self.gripper = int(bool(robot.gripper_closed))
         self.context: Optional[Observation] = None
         self.keyframes: List[Tuple[np.ndarray, int]] = []
         self.actions: List[dict] = []

@@ -88,6 +88,10 @@ class Robot(Protocol):
     def close_gripper(self) -> None:
         """Close the gripper with its grasping force."""
 
+    @property
+    def gripper_closed(self) -> bool:
+        """Whether the gripper was last told to close (the recorder's keyframes carry it)."""
+
 
 class MoveRefused(RuntimeError):
     """The robot refused a commanded pose and did not move (``litebot.sim.panda.UnreachableError``

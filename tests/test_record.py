@@ -48,6 +48,7 @@ class FakeArm:
     def __init__(self):
         self.X = np.eye(4)
         self.calls = []
+        self.gripper_closed = False
 
     def capture(self):
         raise AssertionError("replay must not capture")
@@ -61,9 +62,23 @@ class FakeArm:
 
     def open_gripper(self):
         self.calls.append(("open",))
+        self.gripper_closed = False
 
     def close_gripper(self):
         self.calls.append(("close",))
+        self.gripper_closed = True
+
+
+def test_the_fake_arm_is_a_robot_and_the_recorder_starts_from_its_gripper():
+    from litebot.robot import Robot
+
+    arm = FakeArm()
+    assert isinstance(arm, Robot)
+    del arm.gripper_closed
+    assert not isinstance(arm, Robot)  # the protocol asks for it
+    arm = FakeArm()
+    arm.close_gripper()
+    assert rec.Recorder(arm).gripper == 1 and rec.Recorder(FakeArm()).gripper == 0
 
 
 def test_replay_applies_gripper_changes_after_reaching_the_pose():
