@@ -239,9 +239,101 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--unchecked", action="store_true", help="skip the feasibility check")
     suite.add_argument("--out", required=True, help="suite JSON file to write")
     suite.set_defaults(func=cmd_suite)
-    from .evaluate import add_eval_parser  # the sweep's options live beside the sweep
     add_eval_parser(sub)
     return parser
+
+
+# -- litebot eval ----------------------------------------------------------------------------
+
+def _light(text: str):
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"--light takes x,y,z (a direction to the light), got {text!r}")
+    return values
+
+
+def _jitter(text: str):
+    try:
+        mm, deg = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--mount-jitter takes MM,DEG (e.g. 3,0.3), got {text!r}") from None
+    return mm, deg
+
+
+def _override(text: str):
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
+def add_eval_parser(subparsers):
+    """Add ``litebot eval`` to a ``litebot`` argparse subparsers object; returns its parser."""
+    from .evaluate import BACKENDS, METHODS, SIMULATORS
+
+    p = subparsers.add_parser("eval", help="run LiteBot over a suite of trials and write Table 4.2",
+                              description="Run LiteBot over a suite of trials in parallel and write "
+                                          "Table 4.2 and Figure 4.6 (litebot.evaluate).")
+    p.add_argument("--suite", required=True, help="suite JSON file (e.g. data/suites/thesis.json)")
+    p.add_argument("--preset", action="append", default=None,
+                   help="a preset of litebot.bot (default: default); repeat to compare presets")
+    p.add_argument("--methods", nargs="+", default=[], metavar="METHOD",
+                   help=f"Table 4.2 rows on top of each preset: {', '.join(METHODS)}")
+    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; -1: all cores)")
+    p.add_argument("--backend", default="loky", choices=BACKENDS, help="joblib backend (default loky)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address for --backend dask")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--resume", action="store_true", help="complete the interrupted sweep in --out")
+    group.add_argument("--force", action="store_true", help="overwrite the results in --out")
+    p.add_argument("--demos", default="data/demos", help="demonstration corpus (default data/demos)")
+    p.add_argument("--limit", type=int, default=None, help="run only the first N trials")
+    p.add_argument("--rgb-noise", type=float, default=0.0, metavar="SIGMA", help="RGB noise, grey levels")
+    p.add_argument("--depth-noise", type=float, default=0.0, metavar="SIGMA_M", help="depth noise, metres")
+    p.add_argument("--light", type=_light, default=None, metavar="X,Y,Z", help="direction to the light")
+    p.add_argument("--mount-jitter", type=_jitter, default=(0.0, 0.0), metavar="MM,DEG",
+                   help="camera mounting error: millimetres, degrees")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and jitter (default 0)")
+    p.add_argument("--simulator", default="process", choices=SIMULATORS,
+                   help="run each trial's world in its own process (default; LiteBot's memory is "
+                        "then measured apart from the simulator's) or inline in the worker")
+    p.add_argument("--table", default=None, choices=("wood", "grey"),
+                   help="the table's look in every trial (default: the corpus's, else wood)")
+    p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a Config field for every run (estimate.<field> for EstimateConfig, align.<field> for AlignConfig)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_eval)
+    return p
+
+
+def cmd_eval(args) -> int:
+    """Run ``litebot eval``; prints the table and where the files went."""
+    from .evaluate import run_sweep, table_markdown
+    from .sim.perturb import Perturbation
+    from .viz.evaluate import write_success_png
+    perturbation = Perturbation(rgb_noise=args.rgb_noise, depth_noise=args.depth_noise, light=args.light,
+                                mount_mm=args.mount_jitter[0], mount_deg=args.mount_jitter[1], seed=args.seed)
+    try:
+        results = run_sweep(args.suite, args.out, presets=args.preset or ["default"], methods=args.methods,
+                            jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
+                            resume=args.resume, force=args.force, demos=args.demos, limit=args.limit,
+                            perturbation=perturbation, overrides=dict(args.set),
+                            simulator=args.simulator, table=args.table)
+    except KeyboardInterrupt:
+        partial = Path(args.out) / "partial.jsonl"
+        n = len(partial.read_text().splitlines()) if partial.exists() else 0
+        print(f"\nlitebot eval: interrupted; {n} finished trial(s) kept in {partial}; "
+              "run the same command with --resume to complete the sweep", file=sys.stderr)
+        return 130
+    write_success_png(results, args.out)
+    print(table_markdown(results))
+    print(f"wrote {', '.join(str(Path(args.out) / f) for f in ('results.json', 'table.md', 'table.csv', 'success.png'))}")
+    return 0
 
 
 def main(argv=None) -> int:

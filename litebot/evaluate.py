@@ -22,8 +22,9 @@ Table 4.2 put into its :class:`~litebot.estimate.EstimateConfig`. For each trial
 Trials run in parallel with joblib, each in its own process and its own PyBullet world; results
 do not depend on the number of processes. Each finished trial is appended to
 ``DIR/partial.jsonl`` at once, so an interrupted sweep keeps what it finished and ``resume=True``
-completes it. ``results.json``, ``table.md``, ``table.csv`` and ``success.png`` are written at
-the end. ``litebot eval`` is the command-line face (:func:`add_eval_parser`, :func:`cmd_eval`).
+completes it. ``results.json``, ``table.md`` and ``table.csv`` are written at the end.
+``litebot eval`` (:mod:`litebot.cli`) is the command-line face, which draws ``success.png`` too
+(:mod:`litebot.viz.evaluate`): this module draws nothing.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 import traceback
 from dataclasses import asdict, dataclass, field, is_dataclass, replace
@@ -816,18 +816,13 @@ def table_csv(results: dict) -> str:
 
 
 def write_outputs(results: dict, out) -> None:
-    """Write results.json, table.md, table.csv and success.png into ``out`` (each atomically)."""
+    """Write results.json, table.md and table.csv into ``out`` (each atomically). Figure 4.6's
+    ``success.png`` is the pictures' side: :func:`litebot.viz.evaluate.write_success_png`, which
+    ``litebot eval`` calls."""
     out = Path(out)
     _atomic_write(out / "results.json", json.dumps(results, indent=1, allow_nan=True))
     _atomic_write(out / "table.md", table_markdown(results))
     _atomic_write(out / "table.csv", table_csv(results))
-    from .viz.evaluate import success_figure
-    fig = success_figure(results)
-    tmp = out / "success.png.tmp"
-    fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
-    os.replace(tmp, out / "success.png")
-    import matplotlib.pyplot as plt
-    plt.close(fig)
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -846,109 +841,3 @@ def comparable(results: dict) -> list:
     """The trials of every run without wall times: equal for two sweeps of the same suite."""
     return [[{k: v for k, v in t.items() if k not in TIMING_FIELDS} for t in run["trials"]]
             for run in results["runs"]]
-
-
-# -- command line ----------------------------------------------------------------------------
-
-def _light(text: str):
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3:
-        import argparse
-        raise argparse.ArgumentTypeError(f"--light takes x,y,z (a direction to the light), got {text!r}")
-    return values
-
-
-def _jitter(text: str):
-    try:
-        mm, deg = (float(x) for x in text.split(","))
-    except ValueError:
-        import argparse
-        raise argparse.ArgumentTypeError(f"--mount-jitter takes MM,DEG (e.g. 3,0.3), got {text!r}") from None
-    return mm, deg
-
-
-def _override(text: str):
-    import argparse
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
-
-
-def add_eval_parser(subparsers):
-    """Add ``litebot eval`` to a ``litebot`` argparse subparsers object; returns its parser."""
-    p = subparsers.add_parser("eval", help="run LiteBot over a suite of trials and write Table 4.2",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("--suite", required=True, help="suite JSON file (e.g. data/suites/thesis.json)")
-    p.add_argument("--preset", action="append", default=None,
-                   help="a preset of litebot.bot (default: default); repeat to compare presets")
-    p.add_argument("--methods", nargs="+", default=[], metavar="METHOD",
-                   help=f"Table 4.2 rows on top of each preset: {', '.join(METHODS)}")
-    p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1; -1: all cores)")
-    p.add_argument("--backend", default="loky", choices=BACKENDS, help="joblib backend (default loky)")
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address for --backend dask")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--resume", action="store_true", help="complete the interrupted sweep in --out")
-    group.add_argument("--force", action="store_true", help="overwrite the results in --out")
-    p.add_argument("--demos", default="data/demos", help="demonstration corpus (default data/demos)")
-    p.add_argument("--limit", type=int, default=None, help="run only the first N trials")
-    p.add_argument("--rgb-noise", type=float, default=0.0, metavar="SIGMA", help="RGB noise, grey levels")
-    p.add_argument("--depth-noise", type=float, default=0.0, metavar="SIGMA_M", help="depth noise, metres")
-    p.add_argument("--light", type=_light, default=None, metavar="X,Y,Z", help="direction to the light")
-    p.add_argument("--mount-jitter", type=_jitter, default=(0.0, 0.0), metavar="MM,DEG",
-                   help="camera mounting error: millimetres, degrees")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise and jitter (default 0)")
-    p.add_argument("--simulator", default="process", choices=SIMULATORS,
-                   help="run each trial's world in its own process (default; LiteBot's memory is "
-                        "then measured apart from the simulator's) or inline in the worker")
-    p.add_argument("--table", default=None, choices=("wood", "grey"),
-                   help="the table's look in every trial (default: the corpus's, else wood)")
-    p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a Config field for every run (estimate.<field> for EstimateConfig, align.<field> for AlignConfig)")
-    p.add_argument("--out", required=True, help="output folder")
-    p.set_defaults(func=cmd_eval)
-    return p
-
-
-def cmd_eval(args) -> int:
-    """Run ``litebot eval``; prints the table and where the files went."""
-    perturbation = Perturbation(rgb_noise=args.rgb_noise, depth_noise=args.depth_noise, light=args.light,
-                                mount_mm=args.mount_jitter[0], mount_deg=args.mount_jitter[1], seed=args.seed)
-    try:
-        results = run_sweep(args.suite, args.out, presets=args.preset or ["default"], methods=args.methods,
-                            jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
-                            resume=args.resume, force=args.force, demos=args.demos, limit=args.limit,
-                            perturbation=perturbation, overrides=dict(args.set),
-                            simulator=args.simulator, table=args.table)
-    except KeyboardInterrupt:
-        partial = Path(args.out) / "partial.jsonl"
-        n = len(partial.read_text().splitlines()) if partial.exists() else 0
-        print(f"\nlitebot eval: interrupted; {n} finished trial(s) kept in {partial}; "
-              "run the same command with --resume to complete the sweep", file=sys.stderr)
-        return 130
-    print(table_markdown(results))
-    print(f"wrote {', '.join(str(Path(args.out) / f) for f in ('results.json', 'table.md', 'table.csv', 'success.png'))}")
-    return 0
-
-
-def main(argv=None) -> int:
-    """``python -m litebot.evaluate ...``: the same as ``litebot eval ...``."""
-    import argparse
-    parser = argparse.ArgumentParser(prog="litebot")
-    add_eval_parser(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(["eval", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except (ValueError, RuntimeError) as e:
-        print(f"litebot eval: {type(e).__name__}: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -55,6 +55,7 @@ def test_two_trials_run_on_a_local_dask_cluster_started_elsewhere(cluster, tmp_p
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((out / "results.json").read_text())
     assert results["machine"]["backend"] == "dask"
+    assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"  # the command draws Figure 4.6
     trials = results["runs"][0]["trials"]
     assert [t["id"] for t in trials] == ["lego-1", "lego-2"]
     assert all(t["status"] != "crashed" for t in trials), [t["failure"] for t in trials]

@@ -95,7 +95,7 @@ def test_results_shape_and_files(real_sweep):
     assert s["trials"] == 2 and s["successes"] == sum(t["success"] for t in run["trials"])
     assert 100 < s["peak_rss_mib"] < 4096 and s["run_rss_increase_mib"] > 0
     assert 50 < s["simulator_peak_rss_mib"] < 4096
-    for f in ("table.md", "table.csv", "success.png"):
+    for f in ("table.md", "table.csv"):
         assert (out / f).stat().st_size > 0
     table = (out / "table.md").read_text()
     assert "| default: ORB + GMS |" in table and "peak RSS" in table and "6.58 GiB" in table
@@ -103,7 +103,11 @@ def test_results_shape_and_files(real_sweep):
     assert on_disk["machine"]["table"] == "wood"  # the corpus's: data/demos has the wood table
     before, after = on_disk["machine"]["speed_probe_ms"]  # the machine's speed around the trials
     assert 0 < before < 10_000 and 0 < after < 10_000
-    assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
+    # the sweep draws nothing; the pictures' side draws Figure 4.6 from what it wrote
+    assert not (out / "success.png").exists()
+    from litebot.viz.evaluate import write_success_png
+    png = write_success_png(on_disk, out)
+    assert png == out / "success.png" and png.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_two_workers_give_the_same_results(real_sweep, tmp_path, poses):
@@ -187,7 +191,8 @@ def test_bad_inputs_fail_before_anything_runs(tmp_path):
     with pytest.raises(EvalError, match=r"table must be 'wood' or 'grey', got 'marble'"):
         run_sweep(SUITE, tmp_path / "e", table="marble", progress=False)
     assert not any((tmp_path / d).exists() for d in "abce")
-    assert evaluate.main(["--suite", SUITE, "--preset", "fast", "--out", str(tmp_path / "d")]) == 2
+    from litebot.cli import main
+    assert main(["eval", "--suite", SUITE, "--preset", "fast", "--out", str(tmp_path / "d")]) == 2
 
 
 def test_methods_modify_the_preset(tmp_path):

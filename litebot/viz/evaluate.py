@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Dict, Sequence
 
 import numpy as np
@@ -98,3 +100,19 @@ def success_comparison_figure(results: dict, thesis_results: dict, figsize=(11.0
     axes[0].set_ylabel("success rate (%)")
     fig.tight_layout()
     return fig
+
+
+def write_success_png(results: dict, out) -> Path:
+    """Draw :func:`success_figure` of a sweep's ``results`` into ``out/success.png`` (atomically,
+    as :func:`litebot.evaluate.write_outputs` writes the rest); returns the file."""
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    fig = success_figure(results)
+    tmp = out / "success.png.tmp"
+    try:
+        fig.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+    os.replace(tmp, out / "success.png")
+    return out / "success.png"
