@@ -41,13 +41,19 @@ def test_enough_visible_correspondences(gts, name):
 
 
 @pytest.mark.parametrize("name", OBJECT_NAMES)
-def test_zero_noise_recovers_true_motion(gts, name):
-    gt = gts[name]
+def test_zero_noise_recovers_true_motion(pairs, gts, name):
+    """Algorithm 1 on exact correspondences takes the demonstration object's origin to the live
+    object's origin, both from the simulator (the first domino's for the line), within 0.1 mm.
+    (``gt.t``, the centroid difference, is what the fit's ``t`` is by construction: no test.)"""
+    gt, pair = gts[name], pairs[name]
     fit = modified_kabsch_umeyama(gt.p_live_W, gt.p_demo_W)  # LiteBot's order (3.8): live as P
     assert fit
-    assert translation_error(fit.t, gt.t) < 1e-3
+    X_demo, X_live = pair.X_WO_demo[0], pair.X_WO_live[0]
+    moved = fit.apply(X_demo[:3, 3])[0]  # R (q - q_bar) + p_bar, Algorithm 1's motion
+    d = translation_error(moved, X_live[:3, 3])
+    assert d < 1e-4, f"{name}: {1000 * d:.3f} mm"
     if name != "ball":  # a sphere shows no rotation in practice; translation only
-        assert rotation_error(fit.R, gt.R) < 0.5
+        assert rotation_error(fit.R, X_live[:3, :3] @ X_demo[:3, :3].T) < 0.5
 
 
 @pytest.mark.parametrize("name", OBJECT_NAMES)
