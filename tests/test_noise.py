@@ -15,13 +15,24 @@ def rot_z(a):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
 
+ORIGIN = np.array([0.6, 0.0, 0.44])  # the demonstration object's origin, off its points' centroid
+
+
 @pytest.fixture
 def pairs(rng):
     """An object-sized cloud (a few cm) moved by 60 degrees about z and 12 cm."""
-    Q = rng.normal(size=(60, 3)) * [0.03, 0.02, 0.01] + [0.6, 0.0, 0.44]
+    Q = rng.normal(size=(60, 3)) * [0.03, 0.02, 0.01] + ORIGIN
     R = rot_z(np.pi / 3)
     P = (Q - Q.mean(0)) @ R.T + Q.mean(0) + [-0.1, 0.05, 0.0]
     return P, Q, R
+
+
+def true_motion(Q, R):
+    """The motion the ``pairs`` fixture applied, about the world origin: ``P = X Q``."""
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[:3, 3] = Q.mean(0) - R @ Q.mean(0) + [-0.1, 0.05, 0.0]
+    return X
 
 
 def test_bins():
@@ -49,10 +60,22 @@ def test_noise_vectors_have_the_binned_length_and_no_preferred_direction():
 
 
 def test_zero_noise_point_is_exact(pairs):
+    """Noise-free, the solver recovers the true motion: the rotation, and (the curve's
+    translation error is against the centroid difference, zero by construction) where the
+    motion takes the object's origin, compared with where the true motion takes it."""
     P, Q, R = pairs
     c = noise.coordinate_noise_curve(P, Q, R, levels=[0.0, 0.01], runs=20)
-    assert c.translation_m[0] < 1e-12 and c.rotation_deg[0] < 1e-5
-    assert c.translation_m[1] > 1e-4
+    assert c.rotation_deg[0] < 1e-5 and c.translation_m[1] > 1e-4
+    rng = np.random.default_rng(5)
+    idx = np.argsort(rng.random((20, len(P))), axis=1)[:, :10]  # 20 runs of 10 keypoints
+    Rb, tb, ok = noise.kabsch_batch(P[idx], Q[idx])
+    assert ok.all()
+    q_bar = Q[idx].mean(axis=1)
+    # Algorithm 1's motion turns about the points' centroid q_bar, then moves by t
+    moved = np.einsum("bij,bj->bi", Rb, ORIGIN - q_bar) + q_bar + tb
+    X = true_motion(Q, R)
+    np.testing.assert_allclose(moved, np.broadcast_to(X[:3, :3] @ ORIGIN + X[:3, 3], moved.shape),
+                               atol=1e-12)
 
 
 def test_error_grows_with_noise(pairs):
