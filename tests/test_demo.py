@@ -65,8 +65,10 @@ def test_keyframes_and_poses_round_trip():
 
 
 def test_demonstration_is_frozen_and_keyframes_read_only():
+    import dataclasses
+
     demo = make_demo()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError, match="'name'"):
         demo.name = "other"
     with pytest.raises(ValueError):
         demo.keyframes[0, 0] = 1.0
