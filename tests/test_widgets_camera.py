@@ -139,7 +139,38 @@ def test_panel_refuses_other_things():
         pixel_lift_panel(np.zeros((4, 4)))
 
 
-def test_a_capture_agrees_with_itself(obs):
-    agree = compare_renderers(obs, obs)
-    assert agree.depth_max_mm == 0.0 and agree.segmentation_equal == 1.0
-    assert agree.flat_max_mm == 0.0 and agree.rgb_mean_abs == 0.0
+def test_renderer_agreement_reads_back_the_differences_put_in(obs):
+    """A second capture made from the first with known differences (objects 3 mm farther, the
+    table 1 mm, one bare-table pixel 5 mm, one table pixel touching an object 8 mm, 12 table
+    pixels relabelled, one pixel turned background, every colour 10 levels off): each figure
+    of the comparison is the difference put in."""
+    seg = obs.segmentation
+    table, objects = seg == 1, ~np.isin(seg, (0, 1, 2))  # World's plane, table, Panda
+    assert objects.any() and table.mean() > 0.5  # so the median pixel is a table pixel
+    depth = obs.depth.astype(float)
+    depth[objects] += 0.003
+    depth[table] += 0.001
+    assert table[8:13, 8:13].all()  # bare table two pixels round: in the flat region
+    depth[10, 10] += 0.004
+    edge = np.argwhere(table & np.roll(objects, 1, axis=1))[0]  # its left neighbour an object
+    depth[tuple(edge)] += 0.007
+    relabel = np.zeros_like(table)
+    relabel[20:23, 40:44] = True
+    assert table[relabel].all()
+    depth[30, 5] = obs.far  # background in the second capture only
+    rgb = np.where(obs.rgb < 128, obs.rgb + 10, obs.rgb - 10).astype(np.uint8)
+    other = dataclasses.replace(obs, depth=depth.astype(np.float32), rgb=rgb,
+                                segmentation=np.where(relabel, 7, seg).astype(seg.dtype))
+
+    agree = compare_renderers(obs, other)
+    mm = dict(abs=1e-3)  # float32 depths of ~0.5 m hold ~0.1 um
+    assert agree.depth_max_mm == pytest.approx(8.0, **mm)  # the edge pixel
+    assert agree.flat_max_mm == pytest.approx(5.0, **mm)  # the edge pixel is not flat table
+    assert agree.depth_median_mm == pytest.approx(1.0, **mm)
+    assert agree.object_median_mm == pytest.approx(3.0, **mm)
+    assert agree.object_p95_mm == pytest.approx(3.0, **mm)
+    assert agree.segmentation_equal == pytest.approx(1.0 - 12 / seg.size)
+    assert agree.rgb_mean_abs == pytest.approx(10.0)
+    diff = agree.depth_diff_m
+    assert np.isnan(diff[30, 5]) and np.isfinite(np.delete(diff.ravel(), 30 * seg.shape[1] + 5)).all()
+    np.testing.assert_allclose(diff[objects], -0.003, atol=1e-6)  # z_a - z_b
