@@ -65,12 +65,27 @@ def test_state_dict_round_trip(tiny, tmp_path):
     np.testing.assert_allclose(vit.embed(other, images()), vit.embed(tiny, images()), atol=1e-6)
 
 
-def test_cosine_ranking_puts_an_image_first(tiny):
+def test_cosine_similarity_is_the_cosine_of_the_angle():
+    """Against angles known by hand: 0, 90 and 45 degrees, the cube diagonal's, and a zero
+    vector (similar to nothing); the lengths do not count."""
+    a = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    b = np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0], [1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    r2, r3 = np.sqrt(2.0), np.sqrt(3.0)
+    np.testing.assert_allclose(vit.cosine_similarity(a, b),
+                               [[1.0, 0.0, 1 / r3, 0.0], [1 / r2, 1 / r2, 2 / (r2 * r3), 0.0]],
+                               atol=1e-12)
+
+
+def test_a_noisy_copy_ranks_its_original_first(tiny):
+    """Queries that are not the keys (each image with +-20 grey levels of noise) against the
+    four originals: each finds its own. (An image against itself would prove nothing: a cosine
+    matrix's diagonal is 1 and its rows' maximum for any embeddings.)"""
     ims = images(4, seed=1)
-    E = vit.embed(tiny, ims)
-    S = vit.cosine_similarity(E, E)
-    assert np.allclose(np.diag(S), 1.0)
-    assert all(np.argmax(S[i]) == i for i in range(4))
+    rng = np.random.default_rng(2)
+    noisy = [np.clip(im.astype(int) + rng.integers(-20, 21, im.shape), 0, 255).astype(np.uint8)
+             for im in ims]
+    S = vit.cosine_similarity(vit.embed(tiny, noisy), vit.embed(tiny, ims))
+    assert [int(np.argmax(row)) for row in S] == [0, 1, 2, 3], S
 
 
 def test_wrong_architecture_names_the_keys(tiny, tmp_path):
