@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from litebot import evaluate, report
-from litebot.demo import load_corpus
 from litebot.evaluate import run_sweep
 from litebot.sim.perturb import Perturbation
 
@@ -113,14 +113,33 @@ def test_write_subsuite_keeps_the_order_and_refuses_unknown_ids(tmp_path):
 
 
 def test_thesis_preset_without_vit_weights_runs_the_tasks_demo(tmp_path, monkeypatch):
-    """4.3's memory test named the demonstration by hand: the sweep passes the trial's task demo."""
+    """4.3's memory test named the demonstration by hand: the sweep passes the trial's task demo,
+    and the run follows it to the end. What was followed is read off the run itself (where
+    it aligned from, which keyframes it transferred), against the mug demonstration on disk."""
+    from litebot.bot import LiteBot
+    from litebot.demo import load
+    from litebot.transfer import transfer
+
     monkeypatch.delenv("LITEBOT_VIT_WEIGHTS", raising=False)  # jobs=1 runs in this process
+    runs = []
+
+    class Recording(LiteBot):
+        def run(self, robot, **kwargs):
+            runs.append(super().run(robot, **kwargs))
+            return runs[-1]
+
     suite = report.write_subsuite(SUITE, ["mug-1"], tmp_path / "mug1.json")
-    results = run_sweep(suite, tmp_path / "fixed", presets=("thesis",), limit=1, jobs=1, progress=False)
+    results = run_sweep(suite, tmp_path / "fixed", presets=("thesis",), limit=1, jobs=1,
+                        progress=False, bot_factory=Recording)
     run, = results["runs"]
     assert run["config"]["retrieval"] == "fixed" and run["config"]["fixed_demo"] is None
     trial, = run["trials"]
-    mug_demo = next(d.name for d in load_corpus("data/demos") if d.task == "mug")
-    assert trial["chosen_demo"] == mug_demo
-    assert trial["failure"] is None or not trial["failure"].startswith(("RuntimeError", "CorpusError"))
+    mug = load("data/demos/mug")
+    assert mug.task == "mug" and trial["chosen_demo"] == mug.name
+    # executed: no crash, aligned, every keyframe reached (whatever the task check then said)
+    assert trial["status"] == "executed" and trial["cause"] != "crashed", trial["failure"]
+    result, = runs
+    np.testing.assert_allclose(result.align.X_WE_demo, mug.context.X_WE)
+    np.testing.assert_allclose(result.trajectory, transfer(mug.keyframes, mug.context.X_WE,
+                                                           result.align.X_WE_final, "paper"))
     assert json.loads((tmp_path / "fixed" / "results.json").read_text())["runs"][0]["trials"][0]["id"] == "mug-1"
