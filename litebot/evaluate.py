@@ -518,8 +518,7 @@ def speed_probe_ms(repeats: int = 3) -> float:
 
     Examples
     --------
-    >>> 0.0 < speed_probe_ms(repeats=1) < 60_000
-    True
+    >>> slower = speed_probe_ms() / REFERENCE_PROBE_MS  # doctest: +SKIP
     """
     import cv2
 

@@ -315,3 +315,36 @@ def test_summary_breaks_failures_down_by_cause():
     assert "## Failures by cause" in table and "| grasp missed |" in table
     assert "| default: ORB + GMS | all | 1 | 1 | 1 | 1 | 1 | 1 | 1 | 1 |" in table
     assert "1 unreachable" in table
+
+
+def test_speed_probe_is_the_median_time_of_the_documented_workload(monkeypatch):
+    """speed_probe_ms: the median, in milliseconds, of ``repeats`` timings of OpenCV's
+    cross-checked Hamming brute force on two fixed sets of 4,800 random 32-byte descriptors.
+    Read against a scripted clock and a matcher that records its work (a real timing can only
+    be bounded, and a bound tests nothing)."""
+    import types
+
+    import cv2
+
+    made, matched = [], []
+
+    class Matcher:
+        def __init__(self, norm, crossCheck=False):
+            made.append((norm, crossCheck))
+
+        def match(self, a, b):
+            matched.append((a.copy(), b.copy()))
+            return []
+
+    ticks = iter([0.0, 0.1, 1.0, 1.4, 2.0, 2.2, 5.0, 5.05])  # 100, 400, 200 ms; then 50 ms
+    monkeypatch.setattr(cv2, "BFMatcher", Matcher)
+    monkeypatch.setattr(evaluate, "time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
+    assert evaluate.speed_probe_ms(repeats=3) == pytest.approx(200.0)
+    assert made == [(cv2.NORM_HAMMING, True)] and len(matched) == 3
+    a, b = matched[0]
+    assert a.shape == b.shape == (4800, 32) and a.dtype == b.dtype == np.uint8
+    assert not np.array_equal(a, b) and 100 < a.mean() < 155  # two different sets of random bytes
+    assert evaluate.speed_probe_ms(repeats=0) == pytest.approx(50.0)  # at least one timing
+    for again in matched[1:]:  # the same workload every time (fixed seed)
+        np.testing.assert_array_equal(again[0], a)
+        np.testing.assert_array_equal(again[1], b)
