@@ -523,3 +523,43 @@ def test_pose_errors():
         rot.invert_pose(X)
     with pytest.raises(rot.NotARotationError):
         rot.matrix_to_pose(np.diag([2.0, 1, 1, 1]))
+
+
+# --- turns about the vertical ---------------------------------------------------------------
+
+
+def test_planar_yaw_is_the_nearest_turn_about_the_vertical():
+    """Against a search over yaws: the turn about world z at the least Frobenius distance from
+    each of 20 random rotations, the search narrowed three times round its best."""
+    for R in Rotation.random(20, random_state=np.random.default_rng(3)).as_matrix():
+        grid = np.linspace(-np.pi, np.pi, 3601)
+        for _ in range(3):
+            d = np.linalg.norm(Rotation.from_euler("z", grid[:, None]).as_matrix() - R, axis=(1, 2))
+            best, step = grid[np.argmin(d)], grid[1] - grid[0]
+            grid = np.linspace(best - 2 * step, best + 2 * step, 401)
+        assert abs(wrap(rot.planar_yaw(R) - best)) < 1e-6
+
+
+def test_planar_motion_keeps_the_turn_about_the_vertical_and_where_the_centroid_goes(rng):
+    """A motion turned 35 degrees about the vertical and tilted a few: its planar part turns by
+    the nearest yaw about the vertical only, and still takes the points' centroid where the
+    motion takes it; a motion about the vertical is its own planar part, about any centre."""
+    p_W = rng.normal(size=(50, 3)) * 0.03 + [0.55, -0.05, 0.02]
+    c = p_W.mean(axis=0)
+    tilt = Rotation.from_euler("x", 4, degrees=True) * Rotation.from_euler("y", -3, degrees=True)
+    X = np.eye(4)
+    X[:3, :3] = (Rotation.from_euler("z", 35, degrees=True) * tilt).as_matrix()
+    X[:3, 3] = [0.04, -0.02, 0.003]
+    out = rot.planar_motion(X, p_W)
+    yaw = rot.planar_yaw(X[:3, :3])
+    assert abs(np.degrees(yaw) - 35.0) < 0.5
+    np.testing.assert_allclose(out[:3, :3], Rotation.from_euler("z", yaw).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(out[:3, :3] @ c + out[:3, 3], X[:3, :3] @ c + X[:3, 3], atol=1e-12)
+    np.testing.assert_array_equal(out[3], [0.0, 0.0, 0.0, 1.0])
+    flat = np.eye(4)
+    flat[:3, :3] = Rotation.from_euler("z", -100, degrees=True).as_matrix()
+    flat[:3, 3] = [0.1, 0.2, 0.0]
+    np.testing.assert_allclose(rot.planar_motion(flat, p_W), flat, atol=1e-12)
+    # without points the centre kept is the world origin
+    np.testing.assert_allclose(rot.planar_motion(X)[:3, 3], X[:3, 3], atol=1e-15)
+    np.testing.assert_allclose(rot.planar_motion(X, np.zeros((0, 3))), rot.planar_motion(X))
