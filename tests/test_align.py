@@ -241,3 +241,171 @@ def test_an_error_growing_on_the_way_through_a_half_turn_is_not_divergence(monke
     result = A.align(arm, demo, AlignConfig(max_step_deg=60.0), EstimateConfig(), features)
     assert result.converged, result.reason
     assert np.allclose(result.X_WE_final, X_goal)
+
+
+# -- the closed loop's branches on a fake arm, the estimate scripted (no simulator) -------------
+
+class _Robot:
+    """A fake arm without a reachability query: records every pose commanded; its captures
+    carry only the pose they were taken at; ``move_to`` refuses (raises MoveRefused, without
+    moving) poses with x beyond ``x_max``."""
+
+    def __init__(self, x_max=np.inf):
+        self.X, self.x_max, self.moves = np.eye(4), x_max, []
+
+    def ee_pose(self):
+        return self.X.copy()
+
+    def capture(self):
+        from types import SimpleNamespace
+        return SimpleNamespace(X_WE=self.X.copy())
+
+    def move_to(self, X_WE, steps=None):
+        from litebot.robot import MoveRefused
+        if X_WE[0, 3] > self.x_max + 1e-12:
+            raise MoveRefused(f"x = {X_WE[0, 3]:.3f} m is beyond {self.x_max} m")
+        self.moves.append(np.array(X_WE, dtype=float))
+        self.X = np.array(X_WE, dtype=float)
+
+
+def _script(monkeypatch, estimates, errors_mm):
+    """Replace the estimate by ``estimates(live) -> X_motion or str`` (a str: no estimate, its
+    message) and the view error by the values of ``errors_mm`` in turn; returns the
+    demonstration (its start pose the identity) and its features (ten points at the origin)."""
+    from types import SimpleNamespace
+
+    import litebot.align as A
+
+    class Estimate(SimpleNamespace):
+        def __bool__(self):
+            return not self.message
+
+    def estimate(obs_demo, live, config, features, prior=None):
+        got = estimates(live)
+        failed = isinstance(got, str)
+        return Estimate(X_motion=np.eye(4) if failed else got, message=got if failed else "",
+                        counts={}, seconds={}, decided="" if failed else "icp", foreground=None,
+                        matches=None, alignment=None)
+
+    errors = iter(errors_mm)
+    monkeypatch.setattr(A, "_estimate", estimate)
+    monkeypatch.setattr(A, "view_error_mm", lambda *a, **k: next(errors))
+    demo = SimpleNamespace(context=SimpleNamespace(X_WE=np.eye(4), X_WC=np.eye(4)))
+    return demo, SimpleNamespace(cloud=SimpleNamespace(p_W=np.zeros((10, 3))))
+
+
+def _ahead(dx):
+    """Estimates asking the arm, wherever it is, for a step of ``dx`` metres along x."""
+    def estimates(live):
+        X = np.array(live.X_WE, dtype=float)
+        X[0, 3] += dx
+        return X
+    return estimates
+
+
+def test_a_diverging_loop_returns_to_the_best_pose(monkeypatch):
+    """The error grows twice in a row after full steps: the loop stops, unconverged, and the
+    arm goes back to where it measured the least (the second capture, 1 cm along)."""
+    demo, features = _script(monkeypatch, _ahead(0.01), [5.0, 3.0, 4.0, 6.0])
+    arm = _Robot()
+    result = align(arm, demo, AlignConfig(), EstimateConfig(), features)
+    assert not result.converged and len(result.iterations) == 4
+    assert result.reason == ("diverged: error grew twice in a row (3.0, 4.0, 6.0 mm); back to the "
+                             "best pose (iteration 1)")
+    assert [X[0, 3] for X in arm.moves] == pytest.approx([0.01, 0.02, 0.03, 0.04, 0.01])
+    np.testing.assert_allclose(result.X_WE_final, result.iterations[1].X_WE)
+    assert result.offset[0, 3] == pytest.approx(0.01)
+
+
+def test_the_iteration_cap_ends_at_the_best_pose_measured(monkeypatch):
+    """Out of iterations without converging, the arm takes no step after the last capture and
+    goes back to the best pose measured, when that was an earlier one."""
+    demo, features = _script(monkeypatch, _ahead(0.01), [5.0, 3.0, 4.0])
+    arm = _Robot()
+    result = align(arm, demo, AlignConfig(max_iterations=3), EstimateConfig(), features)
+    assert not result.converged
+    assert result.reason == "3 iterations without reaching the threshold; back to the best pose (iteration 1)"
+    assert [X[0, 3] for X in arm.moves] == pytest.approx([0.01, 0.02, 0.01])
+    np.testing.assert_allclose(result.iterations[-1].step, np.eye(4))
+    assert result.X_WE_final[0, 3] == pytest.approx(0.01)
+    # the last capture the best: the arm stays there
+    demo, features = _script(monkeypatch, _ahead(0.01), [5.0, 4.0, 3.0])
+    arm = _Robot()
+    result = align(arm, demo, AlignConfig(max_iterations=3), EstimateConfig(), features)
+    assert result.reason == "3 iterations without reaching the threshold"
+    assert [X[0, 3] for X in arm.moves] == pytest.approx([0.01, 0.02])
+
+
+def test_the_object_lost_after_the_search_found_it_fails_naming_the_iteration(monkeypatch):
+    """Nothing at the first capture: the search returns to the start pose and finds the object
+    there; lost again on the next capture, the loop does not search again but raises."""
+    answers = iter(["live capture: no foreground (nothing stands above the table)", None,
+                    "live capture: no foreground (the object left the view)"])
+
+    def estimates(live):
+        got = next(answers)
+        return _ahead(0.01)(live) if got is None else got
+
+    demo, features = _script(monkeypatch, estimates, [5.0])
+    arm = _Robot()
+    with pytest.raises(AlignmentFailed, match=r"^lost the object at iteration 1: live capture: "
+                                              r"no foreground \(the object left the view\)$") as err:
+        align(arm, demo, AlignConfig(), EstimateConfig(), features)
+    assert err.value.tried == [([0.0, 0.0, 0.0], "estimate found")]  # the start pose, once
+    assert [X[0, 3] for X in arm.moves] == pytest.approx([0.0, 0.01])  # back to start, one step
+
+
+def test_a_step_the_arm_refuses_is_halved_and_one_refused_at_every_half_stops_the_loop(monkeypatch):
+    """A robot without a reachability query refuses the move itself (MoveRefused): the step of
+    8 cm is tried at 4 cm and then 2 cm, which it takes; refused at every half, the arm stays
+    and the loop stops saying why."""
+    demo, features = _script(monkeypatch, _ahead(0.08), [5.0, 1.0])
+    arm = _Robot(x_max=0.025)
+    result = align(arm, demo, AlignConfig(max_iterations=2, settled_m=np.inf), EstimateConfig(),
+                   features)
+    assert [X[0, 3] for X in arm.moves] == pytest.approx([0.02])  # 0.08 and 0.04 never reached it
+    assert result.iterations[0].step[0, 3] == pytest.approx(0.02)
+    assert result.converged and result.X_WE_final[0, 3] == pytest.approx(0.02)
+    demo, features = _script(monkeypatch, _ahead(0.08), [5.0])
+    arm = _Robot(x_max=0.005)  # 0.08, 0.04, 0.02: all refused
+    result = align(arm, demo, AlignConfig(), EstimateConfig(), features)
+    assert arm.moves == [] and not result.converged and len(result.iterations) == 1
+    assert result.reason == ("stopped at iteration 0: the step was refused (MoveRefused: "
+                             "x = 0.020 m is beyond 0.005 m)")
+    np.testing.assert_allclose(result.iterations[0].step, np.eye(4))
+
+
+def test_the_closed_loop_keeps_only_the_turn_about_the_vertical(monkeypatch):
+    """An estimate that turns the object 20 degrees about the vertical and tilts it 5 about x
+    (about its centroid c), and moves it 3 cm: with ``planar`` the arm turns 20 degrees about the
+    vertical through c and follows c, its camera axis as upright as the demonstration's; without,
+    it tilts by the 5 degrees too."""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    c = np.array([0.5, 0.0, 0.02])
+    R = (Rotation.from_euler("z", 20, degrees=True) * Rotation.from_euler("x", 5, degrees=True)).as_matrix()
+    X_motion = np.eye(4)
+    X_motion[:3, :3] = R
+    X_motion[:3, 3] = c - R @ c + [0.03, 0.01, 0.0]
+    X_WE_demo = np.eye(4)
+    X_WE_demo[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking down
+    X_WE_demo[:3, 3] = [0.45, 0.0, 0.5]
+    for planar in (True, False):
+        demo, _ = _script(monkeypatch, lambda live: X_motion, [10.0, 1.0])
+        demo.context.X_WE = X_WE_demo
+        features = SimpleNamespace(cloud=SimpleNamespace(p_W=c + np.zeros((10, 3))))
+        arm = _Robot()
+        arm.X = X_WE_demo.copy()
+        align(arm, demo, AlignConfig(max_iterations=2, planar=planar), EstimateConfig(), features)
+        X = arm.moves[0]
+        Rz = Rotation.from_euler("z", 20, degrees=True).as_matrix()
+        if planar:
+            np.testing.assert_allclose(X[:3, :3], Rz @ X_WE_demo[:3, :3], atol=1e-9)
+            np.testing.assert_allclose(X[:3, 3], Rz @ (X_WE_demo[:3, 3] - c) + c + [0.03, 0.01, 0.0],
+                                       atol=1e-9)
+        else:
+            np.testing.assert_allclose(X, X_motion @ X_WE_demo, atol=1e-9)
+            tilt = np.degrees(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))  # the camera axis off vertical
+            assert tilt == pytest.approx(5.0)
