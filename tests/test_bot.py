@@ -195,6 +195,39 @@ def test_a_refused_move_while_executing_is_execute_failed(corpus, monkeypatch):
     assert result.status == "execute_failed" and "keyframe 0: MoveRefused" in result.message
 
 
+def test_a_keyframe_refused_on_the_way_stops_the_execution_there(corpus, monkeypatch):
+    """The reachability query passed every keyframe, but the arm refuses the lift (keyframe 3)
+    on the way: what came before it was executed (the approach, the descent, the grasp, each
+    reached), nothing after; the run is ``execute_failed``, falsy, and says which and why."""
+    from litebot.demo import keyframes_to_poses
+    from litebot.robot import MoveRefused
+
+    poses, gripper = keyframes_to_poses(corpus["mug"].keyframes)
+    assert len(poses) == 4 and list(gripper) == [0, 0, 1, 1]
+
+    class RefusesTheLift(FakeArm):
+        def move_to(self, X_WE, steps=None):
+            if np.allclose(X_WE, poses[3]):
+                raise MoveRefused("joint 4 at its limit")
+            super().move_to(X_WE, steps)
+
+    _aligned_in_place(monkeypatch)
+    arm = RefusesTheLift()
+    result = LiteBot(corpus, preset("default")).run(arm, demo="mug")
+    assert result.status == "execute_failed" and not result
+    assert result.reach and result.reach.checked == 4  # the query had passed them all
+    assert result.message.endswith("keyframe 3: MoveRefused: joint 4 at its limit")
+    ex = result.execution
+    assert not ex.executed and ex.keyframes_done == 3 and ex.error in result.message
+    assert ex.reached_errors_m == pytest.approx([0.0, 0.0, 0.0])
+    # the start pose, then keyframes 0-2 (the offset is the identity); opened, then closed
+    np.testing.assert_allclose(np.array(arm.moves), np.array([corpus["mug"].context.X_WE, *poses[:3]]),
+                               atol=1e-9)
+    assert arm.gripper == ["open", "close"]
+    data = json.loads(json.dumps(result.to_json()))
+    assert data["status"] == "execute_failed" and data["execution"]["keyframes_done"] == 3
+
+
 def test_task_narrows_the_choice(corpus, monkeypatch):
     import dataclasses
 
