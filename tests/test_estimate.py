@@ -441,3 +441,111 @@ def test_main_part_leaves_out_clutter_touching_the_object_in_the_image():
     dst = np.vstack([body, handle, blob])
     keep = _main_part(dst, np.vstack([body, handle]), 0.01)
     assert keep[:680].all() and not keep[680:].any()
+
+
+# -- the free-space check's match hypotheses, on a scene drawn without the simulator ------------
+
+def _boxes_surface(boxes, spacing=0.0008):
+    """Points every ``spacing`` metres on the top and the four sides of each box (lo, hi)."""
+    out = []
+    for lo, hi in boxes:
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        grids = [np.linspace(lo[i], hi[i], max(2, int(np.ceil((hi[i] - lo[i]) / spacing))))
+                 for i in range(3)]
+        for axis, values in ((0, (lo[0], hi[0])), (1, (lo[1], hi[1])), (2, (hi[2],))):
+            a, b = (i for i in range(3) if i != axis)
+            A, B = np.meshgrid(grids[a], grids[b], indexing="ij")
+            for value in values:
+                p = np.empty(A.shape + (3,))
+                p[..., axis], p[..., a], p[..., b] = value, A, B
+                out.append(p.reshape(-1, 3))
+    return np.concatenate(out)
+
+
+def _look_down(p_W, xy, height=0.5, size=160):
+    """A depth capture of surface points ``p_W`` over a table at z = 0 from ``height`` metres
+    straight above ``xy`` (a z-buffer of the points), its foreground, and the foreground's
+    points lifted back into the world: (Observation, foreground with ``mask``, p_W)."""
+    from types import SimpleNamespace
+
+    from litebot.camera import (CameraModel, pixel_centres, pixels_to_world, project_points,
+                                view_matrix_from_pose)
+
+    cam = CameraModel(size, size, fov_deg=40.0)
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = np.diag([1.0, -1.0, -1.0])  # optical axis down
+    X_WC[:3, 3] = [xy[0], xy[1], height]
+    depth = np.full((size, size), height)  # the table, seen straight down
+    uv, z = project_points(p_W, cam.K, X_WC)
+    cols, rows = np.floor(uv).astype(int).T
+    inside = (cols >= 0) & (cols < size) & (rows >= 0) & (rows < size)
+    np.minimum.at(depth, (rows[inside], cols[inside]), z[inside])
+    obs = Observation(rgb=np.zeros((size, size, 3), np.uint8), depth=depth.astype(np.float32),
+                      segmentation=None, view=view_matrix_from_pose(X_WC),
+                      projection=cam.projection, K=cam.K, X_WC=X_WC, X_WE=X_WC, renderer="test",
+                      near=cam.near, far=cam.far)
+    mask = depth < height - 0.003
+    r, c = np.nonzero(mask)
+    lifted = pixels_to_world(pixel_centres(size, size)[r, c], depth[r, c], cam.K, X_WC)
+    return obs, SimpleNamespace(mask=mask), lifted
+
+
+def _turn(yaw, centre, shift=(0.0, 0.0, 0.0)):
+    """A turn of ``yaw`` radians about the vertical through ``centre``, then ``shift``."""
+    X = np.eye(4)
+    X[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    X[:3, 3] = np.asarray(centre) - X[:3, :3] @ centre + shift
+    return X
+
+
+def test_a_fit_contradicted_by_free_space_is_replaced_by_a_match_hypothesis():
+    """An L-shaped block moved 3.6 cm and turned 40 degrees; ICP started half a turn off settles
+    there (its bar fits, its foot stands where the live camera saw table). Matches that the
+    true motion carried, and ten wrong ones, propose the true motion by sequential RANSAC: the
+    free-space check takes it, ``decided == "hypotheses"``. Without the matches (and the turned
+    hypotheses) the contradicted fit stays."""
+    from collections import OrderedDict
+
+    from litebot.camera import pixel_centres, pixels_to_world, project_points
+    from litebot.estimate import _disambiguate, _icp, free_space_share
+    from litebot.matching import Matches
+
+    origin = np.array([0.5, 0.0, 0.0])  # the demonstration object's
+    L = _boxes_surface([([-0.04, -0.0125, 0.0], [0.04, 0.0125, 0.03]),  # the bar
+                        ([0.015, 0.0125, 0.0], [0.04, 0.0375, 0.015])]) + origin  # its foot
+    X_true = _turn(np.radians(40.0), origin, (0.03, 0.02, 0.0))
+    obs_demo, fg_demo, src = _look_down(L, origin[:2])
+    obs_live, fg_live, dst = _look_down(L @ X_true[:3, :3].T + X_true[:3, 3], origin[:2])
+    config = EstimateConfig()
+    half_off = _turn(np.pi, X_true[:3, :3] @ src.mean(axis=0) + X_true[:3, 3]) @ X_true
+    chosen = _icp(src, dst, half_off, 1, config)
+    share = free_space_share(chosen.X, src, dst, obs_live, obs_demo, config.free_space_m)
+    assert chosen and share > 0.1  # the foot on empty table
+
+    rng = np.random.default_rng(0)
+    uv = pixel_centres(*obs_demo.depth.shape)
+    rows, cols = np.nonzero(fg_demo.mask)
+    k = rng.choice(len(rows), 40, replace=False)
+    p_demo = pixels_to_world(uv[rows[k], cols[k]], obs_demo.depth[rows[k], cols[k]], obs_demo.K,
+                             obs_demo.X_WC)
+    uv_live, _ = project_points(p_demo @ X_true[:3, :3].T + X_true[:3, 3], obs_live.K, obs_live.X_WC)
+    rows_l, cols_l = np.nonzero(fg_live.mask)
+    wrong_d, wrong_l = rng.choice(len(rows), 10), rng.choice(len(rows_l), 10)
+    uv_live = np.vstack([uv_live, uv[rows_l[wrong_l], cols_l[wrong_l]]])
+    uv_demo = np.vstack([uv[rows[k], cols[k]], uv[rows[wrong_d], cols[wrong_d]]])
+    n = len(uv_live)
+    matches = Matches(np.arange(n), np.arange(n), np.zeros(n), uv_live, uv_demo,
+                      OrderedDict(cross_check=np.ones(n, bool)))
+
+    counts, residuals = {}, {}
+    fit, decided = _disambiguate(chosen, "icp", src, dst, obs_live, obs_demo, matches, fg_live,
+                                 fg_demo, config, counts, residuals)
+    assert decided == "hypotheses" and counts["hypotheses"] >= 1
+    assert residuals["free_space"] <= config.free_space_share < share
+    # against the true motion: the object's origin within 1 mm, the yaw within 1.5 degrees
+    moved = fit.X[:3, :3] @ origin + fit.X[:3, 3]
+    assert np.linalg.norm(moved - (X_true[:3, :3] @ origin + X_true[:3, 3])) < 0.001
+    assert abs(np.degrees(np.arctan2(fit.X[1, 0], fit.X[0, 0])) - 40.0) < 1.5
+    kept, decided = _disambiguate(chosen, "icp", src, dst, obs_live, obs_demo, None, fg_live,
+                                  fg_demo, replace(config, n_turns=0), {}, {})
+    assert decided == "icp" and kept is chosen
