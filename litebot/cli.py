@@ -28,6 +28,10 @@ from pathlib import Path
 import numpy as np
 
 
+class DemoViewError(RuntimeError):
+    """``litebot demo``'s wrist view holds no depth to show (the camera sees past everything)."""
+
+
 def _depth_png(depth: np.ndarray, far: float) -> np.ndarray:
     """Depth in metres as an 8-bit picture: near bright, far dark, background black."""
     from .camera import valid_depth
@@ -56,6 +60,12 @@ def cmd_demo(args) -> int:
         X_WE = start_pose(target[:2], height=args.height)
         world.move_to(X_WE)
         obs = world.capture()
+        from .camera import valid_depth
+        seen = obs.depth[valid_depth(obs.depth, obs.far)]
+        if not seen.size:
+            raise DemoViewError(f"the wrist camera at {np.round(obs.X_WC[:3, 3], 3).tolist()} m sees "
+                                f"nothing nearer than its far plane ({obs.far} m): lower --height, "
+                                "or give a trial whose object stands on the table")
         Image.fromarray(obs.rgb).save(out / "wrist_rgb.png")
         Image.fromarray(_depth_png(obs.depth, obs.far)).save(out / "wrist_depth.png")
         report = {
@@ -66,8 +76,7 @@ def cmd_demo(args) -> int:
             "render_seconds": round(obs.meta["render_seconds"], 3),
             "end_effector_position_m": np.round(world.ee_pose()[:3, 3], 4).tolist(),
             "camera_position_m": np.round(obs.X_WC[:3, 3], 4).tolist(),
-            "depth_range_m": [round(float(obs.depth.min()), 3),
-                              round(float(obs.depth[obs.depth < obs.far * 0.999].max()), 3)],
+            "depth_range_m": [round(float(seen.min()), 3), round(float(seen.max()), 3)],
             "settled": world.settle_report,
         }
     (out / "demo.json").write_text(json.dumps(report, indent=2))

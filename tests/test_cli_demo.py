@@ -123,3 +123,36 @@ def test_demo_in_a_small_simulated_world_looks_straight_down_at_the_target(tmp_p
     assert np.array(Image.open(tmp_path / "wrist_rgb.png")).shape == (64, 64, 3)
     depth_png = np.array(Image.open(tmp_path / "wrist_depth.png"))
     assert depth_png.shape == (64, 64) and depth_png.min() == 40 and depth_png.max() == 255
+
+
+def test_demo_says_what_to_do_when_the_wrist_sees_nothing(tmp_path, capsys, monkeypatch):
+    """A view with no depth nearer than the far plane stops with a named error, not numpy's."""
+    import litebot.sim
+
+    blank = _capture()
+    blank.depth[:] = blank.far
+
+    class EmptyWorld:
+        settle_report = {}
+
+        @classmethod
+        def from_trial(cls, trial, renderer="auto", image_size=512):
+            return cls()
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            pass
+
+        def move_to(self, X_WE, steps=None):
+            pass
+
+        def capture(self):
+            return blank
+
+    monkeypatch.setattr(litebot.sim, "World", EmptyWorld)
+    assert main(["demo", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "litebot: DemoViewError: the wrist camera at [0.5, 0.0, 1.0] m sees nothing" in err
+    assert "lower --height" in err and not (tmp_path / "out" / "demo.json").exists()
