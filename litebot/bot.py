@@ -39,6 +39,7 @@ import numpy as np
 from .align import AlignConfig, AlignmentFailed, AlignResult, align
 from .demo import Corpus, keyframes_to_poses
 from .estimate import THESIS, EstimateConfig, prepare_demo
+from .jsonio import to_jsonable
 from .robot import MoveRefused, Observation, Robot, check_reach
 from .transfer import METHODS as TRANSFER_METHODS
 from .transfer import transfer
@@ -322,17 +323,8 @@ class RunResult:
 
 
 def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return np.round(value.astype(float), 6).tolist()
-    if isinstance(value, (np.floating, float)):
-        return None if not np.isfinite(value) else float(value)
-    if isinstance(value, (np.integer, np.bool_)):
-        return value.item()
-    return value
+    # a run's report: arrays rounded, NaN and inf scalars as None (litebot.jsonio)
+    return to_jsonable(value, nonfinite=None, digits=6, dataclasses=False)
 
 
 # -- the bot -------------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ import numpy as np
 
 from . import __version__
 from .camera import view_matrix_from_pose
+from .jsonio import NotJsonableError, to_jsonable
 from .robot import Observation
 
 FORMAT_NAME = "litebot-demonstration"
@@ -327,13 +328,12 @@ def demos_equal(a: Demonstration, b: Demonstration, atol: float = 0.0) -> bool:
 # -- writing ---------------------------------------------------------------------------------
 
 def _jsonable(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, tuple):
-        return list(value)
-    raise TypeError(f"cannot store {type(value).__name__} in demo.json; use numbers, strings, lists, dicts")
+    """:func:`json.dumps`'s ``default`` hook for demo.json: numpy values and tuples, nothing else."""
+    try:
+        return to_jsonable(value, dataclasses=False, strict=True)
+    except NotJsonableError:
+        raise TypeError(f"cannot store {type(value).__name__} in demo.json; use numbers, strings, "
+                        "lists, dicts") from None
 
 
 def _to_json(demo: Demonstration) -> dict:

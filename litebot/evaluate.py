@@ -37,7 +37,7 @@ import os
 import platform
 import time
 import traceback
-from dataclasses import asdict, dataclass, field, is_dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence
 
@@ -45,6 +45,7 @@ import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
 from . import __version__
+from .jsonio import to_jsonable
 from .metrics import OBJECT_SYMMETRY, pose_error
 from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
 from .sim import SIMULATORS
@@ -179,23 +180,9 @@ def make_config(run: RunSpec):
     return replace(config, estimate=estimate)
 
 
-def _jsonable(value):
-    if is_dataclass(value) and not isinstance(value, type):
-        return _jsonable(asdict(value))
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
-
-
 def config_json(config) -> dict:
     to_json = getattr(config, "to_json", None)
-    return _jsonable(to_json() if callable(to_json) else config)
+    return to_jsonable(to_json() if callable(to_json) else config)
 
 
 # -- one trial, inside a worker --------------------------------------------------------------
@@ -401,7 +388,7 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     sim_peak = getattr(world, "simulator_peak_rss_mib", None)
     out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline),
                simulator_peak_rss_mib=float("nan") if sim_peak is None else sim_peak)
-    return _jsonable(out)
+    return to_jsonable(out)
 
 
 def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES,
@@ -540,7 +527,7 @@ def _parallel_context(backend: str, jobs: int, scheduler: Optional[str]):
 def _sweep_header(suite: Suite, suite_path, runs, perturbation, limit, simulator="process",
                   table="wood") -> dict:
     return {"suite": suite.name, "suite_file": str(suite_path), "runs": [r.key for r in runs],
-            "overrides": [_jsonable(r.overrides) for r in runs], "perturbation": perturbation.to_json(),
+            "overrides": [to_jsonable(r.overrides) for r in runs], "perturbation": perturbation.to_json(),
             "trials": [t.id for t in suite.trials[:limit]], "simulator": simulator, "table": table}
 
 

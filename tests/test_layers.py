@@ -11,7 +11,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "litebot"
 
-MATHS = {"rotations", "camera", "kabsch", "icp", "metrics", "noise", "resources"}
+MATHS = {"rotations", "camera", "kabsch", "icp", "metrics", "noise", "resources", "jsonio"}
 PIPELINE = {"robot", "keypoints", "matching", "foreground", "lifting", "estimate", "align",
             "transfer", "retrieval", "vit", "bot"}
 DATA = {"demo", "scenes", "record"}
