@@ -49,9 +49,9 @@ import os
 import tempfile
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -61,7 +61,7 @@ from litebot.demo import Corpus, Demonstration, load_corpus
 from litebot.foreground import foreground_from_depth
 from litebot.robot import Observation
 
-__all__ = ["RetrievalError", "RetrievalWarning", "Ranking", "BlobDescriptor", "METHODS",
+__all__ = ["RetrievalError", "RetrievalWarning", "Ranking", "RetrievalOptions", "BlobDescriptor", "METHODS",
            "retrieve", "describe_blobs", "ensure_embeddings", "similarity_matrix",
            "context_hash", "LOW_SCORE"]
 
@@ -104,6 +104,74 @@ class RetrievalError(ValueError):
 
 class RetrievalWarning(UserWarning):
     """Retrieval ran but its answer deserves doubt (low score, live renderer differs, ...)."""
+
+
+# -- options ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RetrievalOptions:
+    """How :func:`retrieve`, :func:`confirm` and :func:`ensure_embeddings` score and cache.
+
+    Every field has the default the functions used before it existed; ``retrieve(corpus, live,
+    near_m=0.18)`` still works and builds one (issue 14).
+
+    Parameters
+    ----------
+    top_k : int
+        Classical: how many leading demonstrations the ORB + GMS re-rank looks at.
+    rerank : bool
+        Classical: re-rank the shortlist on ORB + GMS matches.
+    rerank_weight : float
+        Classical: the re-rank's weight ``beta`` in ``(1 - beta) * shortlist + beta * gms``.
+    rerank_same_blob : bool
+        Classical: only demonstrations whose best pair is the leader's live blob are re-ranked.
+    near_m : float
+        Metres on the table at which a pair's proximity halves (:data:`NEAR_M`).
+    appearance_power : float
+        Power of the appearance similarity in the shortlist score (:data:`APPEARANCE_POWER`).
+    cluster_m, min_area_m2, margin_m : float, optional
+        :func:`describe_blobs`'s (metres, square metres, metres); None keeps its defaults and
+        leaves the cache key as it was.
+    vit_weights : str or Path, optional
+        DINO: the checkpoint (``LITEBOT_VIT_WEIGHTS`` otherwise, :func:`litebot.vit.load_dino`).
+    arch : str, optional
+        DINO: "vit_base8" unless the file says.
+    threads : int, optional
+        DINO: torch threads.
+    write_cache : bool
+        Store computed descriptors in each demonstration's folder.
+    """
+
+    top_k: int = 3
+    rerank: bool = True
+    rerank_weight: float = 0.3
+    rerank_same_blob: bool = True
+    near_m: float = NEAR_M
+    appearance_power: float = APPEARANCE_POWER
+    cluster_m: Optional[float] = None
+    min_area_m2: Optional[float] = None
+    margin_m: Optional[float] = None
+    vit_weights: Optional[str] = None
+    arch: Optional[str] = None
+    threads: Optional[int] = None
+    write_cache: bool = True
+
+    def blob_options(self) -> dict:
+        """The :func:`describe_blobs` keywords that were set (None ones keep its defaults)."""
+        return {k: getattr(self, k) for k in ("cluster_m", "min_area_m2", "margin_m")
+                if getattr(self, k) is not None}
+
+
+def _options(options: Optional[RetrievalOptions], overrides: dict) -> RetrievalOptions:
+    """``options`` (the defaults when None) with the keyword ``overrides`` applied."""
+    if options is not None and not isinstance(options, RetrievalOptions):
+        raise RetrievalError(f"options must be a RetrievalOptions, not {type(options).__name__}; "
+                             "pass keywords or RetrievalOptions(...)")
+    names = {f.name for f in fields(RetrievalOptions)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise RetrievalError(f"unknown retrieval options {unknown}; choose among {sorted(names)}")
+    return replace(options or RetrievalOptions(), **overrides)
 
 
 # -- result ----------------------------------------------------------------------------------
@@ -460,30 +528,27 @@ def context_hash(obs: Observation) -> str:
     return h.hexdigest()[:32]
 
 
-def _compute(method: str, obs: Observation, options: dict) -> Dict[str, np.ndarray]:
+def _compute(method: str, obs: Observation, options: RetrievalOptions,
+             model=None) -> Dict[str, np.ndarray]:
     if method == "classical":
-        blobs = describe_blobs(obs, **_blob_options(options))
+        blobs = describe_blobs(obs, **options.blob_options())
         uv, desc = _orb(obs)
         return {"colour": blobs.colour, "shape": blobs.shape, "orb_uv": uv, "orb_desc": desc,
                 "image_shape": np.array(obs.rgb.shape[:2])}
     if method == "dino":
         from litebot import vit
 
-        model = _dino_model(options)
+        model = model if model is not None else _dino_model(options)
         return {"embedding": vit.embed(model, obs.rgb)[0]}
     raise RetrievalError(f"unknown method {method!r}; choose one of {METHODS}")
 
 
-def _blob_options(options: dict) -> dict:
-    return {k: options[k] for k in ("cluster_m", "min_area_m2", "margin_m") if k in options}
-
-
-def _key(method: str, obs: Observation, options: dict) -> str:
+def _key(method: str, obs: Observation, options: RetrievalOptions, model=None) -> str:
     key = f"{method}-v{VERSIONS[method]}:{context_hash(obs)}"
-    if method == "classical" and _blob_options(options):
-        key += ":" + repr(sorted(_blob_options(options).items()))
+    if method == "classical" and options.blob_options():
+        key += ":" + repr(sorted(options.blob_options().items()))
     if method == "dino":
-        key += ":" + _dino_model(options).weights_id
+        key += ":" + (model if model is not None else _dino_model(options)).weights_id
     return key
 
 
@@ -533,19 +598,20 @@ def _demo_folders(corpus: Corpus) -> Dict[str, Path]:
     return out
 
 
-def _entries(demos, folders, method, options, recompute=False):
-    """Per-demonstration descriptors, read from each folder's cache or computed (and stored)."""
+def _entries(demos, folders, method, options: RetrievalOptions, recompute=False, model=None):
+    """Per-demonstration descriptors, read from each folder's cache or computed (and stored);
+    ``model`` is DINO's, loaded once by the caller."""
     entries, stats = [], {"read": 0, "computed": 0}
     for demo in demos:
-        key = _key(method, demo.context, options)
+        key = _key(method, demo.context, options, model)
         folder = folders.get(demo.name)
         arrays = None
         if folder is not None and not recompute:
             arrays = _read_cache(_cache_path(folder, method), key)
         if arrays is None:
-            arrays = _compute(method, demo.context, options)
+            arrays = _compute(method, demo.context, options, model)
             stats["computed"] += 1
-            if folder is not None and options.get("write_cache", True):
+            if folder is not None and options.write_cache:
                 try:
                     _write_cache(_cache_path(folder, method), key, arrays)
                 except OSError as e:  # a read-only corpus still retrieves, only slower
@@ -557,7 +623,8 @@ def _entries(demos, folders, method, options, recompute=False):
     return entries, stats
 
 
-def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False, **options) -> dict:
+def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False,
+                      options: Optional[RetrievalOptions] = None, **overrides) -> dict:
     """Compute and store every demonstration's descriptors for ``method`` once (thesis 5.3).
 
     Each lands in ``<demo folder>/embeddings/<method>-v<version>.npz`` with the key
@@ -571,8 +638,10 @@ def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False
     method : {"classical", "dino"}
     recompute : bool
         Recompute even when the cache is fresh.
-    **options
-        As for :func:`retrieve` (``vit_weights=`` for DINO).
+    options : RetrievalOptions, optional
+        As for :func:`retrieve` (``vit_weights`` for DINO).
+    **overrides
+        Fields of :class:`RetrievalOptions` to change (``vit_weights=PATH``).
 
     Returns
     -------
@@ -584,10 +653,10 @@ def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False
         raise RetrievalError("ensure_embeddings needs a corpus on disk (a Corpus or a folder); a list "
                              "of demonstrations has no folders to store them in")
     _check_corpus(corpus.demos)
+    options = _options(options, overrides)
     folders = _demo_folders(corpus)
-    if method == "dino":
-        options = {**options, "_model": _dino_model(options)}
-    _, stats = _entries(corpus.demos, folders, method, options, recompute)
+    model = _dino_model(options) if method == "dino" else None
+    _, stats = _entries(corpus.demos, folders, method, options, recompute, model)
     stats["paths"] = [str(_cache_path(folders[d.name], method)) for d in corpus.demos if d.name in folders]
     return stats
 
@@ -628,7 +697,8 @@ def _low_message(method, names, scores) -> str:
             "this task: record a demonstration for it")
 
 
-def retrieve(corpus, live: Observation, method: str = "classical", **options) -> Ranking:
+def retrieve(corpus, live: Observation, method: str = "classical",
+             options: Optional[RetrievalOptions] = None, **overrides) -> Ranking:
     """Rank a corpus of demonstrations against the live wrist view (thesis 3.4).
 
     Parameters
@@ -639,13 +709,15 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
     live : Observation
         The live capture: rgb and, for "classical", metric depth, K and far.
     method : {"classical", "dino"}
-    **options
+    options : RetrievalOptions, optional
         classical: ``top_k`` (3) demonstrations re-ranked by ORB/GMS, ``rerank`` (True),
         ``rerank_weight`` (0.3), ``rerank_same_blob`` (True: only demonstrations whose best
         pair is the leader's live blob are re-ranked), ``near_m`` (:data:`NEAR_M`), ``appearance_power``
         (:data:`APPEARANCE_POWER`), ``cluster_m``, ``min_area_m2``, ``margin_m`` (see
         :func:`describe_blobs`). dino: ``vit_weights`` (path of a DINO checkpoint),
         ``arch`` ("vit_base8" unless the file says), ``threads``. Both: ``write_cache`` (True).
+    **overrides
+        Fields of :class:`RetrievalOptions` to change: ``retrieve(corpus, live, near_m=0.18)``.
 
     Returns
     -------
@@ -655,11 +727,13 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
     Raises
     ------
     RetrievalError
-        An empty corpus, one mixing renderers, an unknown method, DINO without weights.
+        An empty corpus, one mixing renderers, an unknown method, an unknown option, DINO
+        without weights.
     """
     t_start = time.perf_counter()
     if method not in METHODS:
         raise RetrievalError(f"unknown method {method!r}; choose one of {METHODS}")
+    options = _options(options, overrides)
     corpus = _as_corpus(corpus)
     demos = list(corpus.demos if isinstance(corpus, Corpus) else corpus)
     _check_corpus(demos)
@@ -667,20 +741,20 @@ def retrieve(corpus, live: Observation, method: str = "classical", **options) ->
         warnings.warn(f"the live view comes from renderer {live.renderer!r}, the corpus from "
                       f"{demos[0].meta.renderer!r}: colours differ", RetrievalWarning, stacklevel=2)
     folders = _demo_folders(corpus) if isinstance(corpus, Corpus) else {}
-    seconds = {}
+    seconds, model = {}, None
     if method == "dino":
         t0 = time.perf_counter()
-        options = {**options, "_model": _dino_model(options)}
+        model = _dino_model(options)  # once per call, for the corpus and the live view
         seconds["load"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    entries, stats = _entries(demos, folders, method, options)
+    entries, stats = _entries(demos, folders, method, options, model=model)
     seconds["descriptors"] = time.perf_counter() - t0
     names = [d.name for d in demos]
     if method == "classical":
         scores, detail = _classical(live, entries, seconds, options)
         detail["shift"] = {names[i]: v for i, v in detail["shift"].items()}
     else:
-        scores, detail = _dino(live, entries, seconds, options)
+        scores, detail = _dino(live, entries, seconds, model)
     detail["cache"] = stats
     order = np.argsort(-scores, kind="stable")
     names_sorted = tuple(names[i] for i in order)
@@ -714,7 +788,8 @@ def _shifts(live: BlobDescriptor, shape: np.ndarray, owner: np.ndarray, which: n
     return out
 
 
-def _second_look(view: Observation, entry: dict, context: Observation, options: dict) -> float:
+def _second_look(view: Observation, entry: dict, context: Observation,
+                 options: RetrievalOptions) -> float:
     """One demonstration's second-look score: the better of two tests of the view against its
     context, each weighing what it sees by how near it stands to where the demonstration had
     its object (:func:`_proximity`).
@@ -729,12 +804,12 @@ def _second_look(view: Observation, entry: dict, context: Observation, options: 
     """
     from litebot.lifting import lift_matches
 
-    blobs = describe_blobs(view, **_blob_options(options))
+    blobs = describe_blobs(view, **options.blob_options())
     if len(blobs) == 0 or len(entry["colour"]) == 0:
         return 0.0
-    near_m = options.get("near_m", NEAR_M)
+    near_m = options.near_m
     like = np.exp(-_pair_distance(blobs.colour, blobs.shape, entry["colour"], entry["shape"]))
-    like = like ** options.get("appearance_power", APPEARANCE_POWER)
+    like = like ** options.appearance_power
     near = _proximity(blobs.shape, entry["shape"], near_m, blobs.nearest)
     score = float((like * near * _salience(blobs.shape)[:, None]).max())
     uv_v, uv_c = _gms_matches(*_orb(view), view.rgb.shape[:2], entry["orb_uv"], entry["orb_desc"],
@@ -749,7 +824,8 @@ def _second_look(view: Observation, entry: dict, context: Observation, options: 
     return score
 
 
-def confirm(corpus, ranking: Ranking, views: Dict[str, Observation], **options) -> Ranking:
+def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
+            options: Optional[RetrievalOptions] = None, **overrides) -> Ranking:
     """Re-rank the leading demonstrations of a classical ``ranking`` on second looks: each
     from its own start pose, where its context was captured (thesis 3.2.4).
 
@@ -769,9 +845,11 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation], **options) 
     views : dict of str -> Observation
         A capture for each demonstration to re-rank, from its start pose (``context.X_WE``)
         or near it.
-    **options
-        ``near_m``, ``appearance_power``, ``cluster_m``, ``min_area_m2``, ``margin_m``, as
-        :func:`retrieve`.
+    options : RetrievalOptions, optional
+        ``near_m``, ``appearance_power``, ``cluster_m``, ``min_area_m2``, ``margin_m`` are
+        read, as :func:`retrieve`.
+    **overrides
+        Fields of :class:`RetrievalOptions` to change.
 
     Returns
     -------
@@ -782,6 +860,7 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation], **options) 
     """
     if ranking.method != "classical":
         raise RetrievalError(f"confirm re-ranks a classical ranking, not {ranking.method!r}")
+    options = _options(options, overrides)
     t_start = time.perf_counter()
     corpus = _as_corpus(corpus)
     demos = {d.name: d for d in (corpus.demos if isinstance(corpus, Corpus) else corpus)}
@@ -816,26 +895,25 @@ def stack_entries(entries: List[dict]):
     return colour, shape, owner
 
 
-def _classical(live, entries, seconds, options):
+def _classical(live, entries, seconds, options: RetrievalOptions):
     t0 = time.perf_counter()
-    blobs = describe_blobs(live, **_blob_options(options))
+    blobs = describe_blobs(live, **options.blob_options())
     seconds["live_blobs"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     colour, shape, owner = stack_entries(entries)
     short, which = shortlist_scores(blobs, colour, shape, owner, len(entries),
-                                    options.get("near_m", NEAR_M),
-                                    options.get("appearance_power", APPEARANCE_POWER),
+                                    options.near_m, options.appearance_power,
                                     return_blobs=True)
     seconds["shortlist"] = time.perf_counter() - t0
     detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {},
               "shift": _shifts(blobs, shape, owner, which)}
-    if not options.get("rerank", True) or len(blobs) == 0:
+    if not options.rerank or len(blobs) == 0:
         return short, detail
     t0 = time.perf_counter()
-    beta = float(options.get("rerank_weight", 0.3))
-    k = min(int(options.get("top_k", 3)), len(entries))
+    beta = float(options.rerank_weight)
+    k = min(int(options.top_k), len(entries))
     top = np.argsort(-short, kind="stable")[:k]
-    if options.get("rerank_same_blob", True):
+    if options.rerank_same_blob:
         # ORB + GMS tell what a blob is, not which of several objects is meant (that is where
         # they stand): only demonstrations whose best pair is the leader's live blob compete.
         # Otherwise a textured distractor near its own place (the lego, 18 matches) outvotes
@@ -856,19 +934,15 @@ def _classical(live, entries, seconds, options):
 
 # -- DINO ------------------------------------------------------------------------------------
 
-def _dino_model(options: dict):
+def _dino_model(options: RetrievalOptions):
     from litebot import vit
 
-    if options.get("_model") is not None:  # loaded once per call of retrieve / ensure_embeddings
-        return options["_model"]
-    return vit.load_dino(options.get("vit_weights"), arch=options.get("arch"),
-                         threads=options.get("threads"))
+    return vit.load_dino(options.vit_weights, arch=options.arch, threads=options.threads)
 
 
-def _dino(live, entries, seconds, options):
+def _dino(live, entries, seconds, model):
     from litebot import vit
 
-    model = _dino_model(options)
     t0 = time.perf_counter()
     q = vit.embed(model, live.rgb)[0]
     seconds["embed_live"] = time.perf_counter() - t0
@@ -879,8 +953,11 @@ def _dino(live, entries, seconds, options):
     return scores, {"weights": model.weights_id}
 
 
-def similarity_matrix(corpus, lives: Sequence[Observation], method: str = "classical", **options):
+def similarity_matrix(corpus, lives: Sequence[Observation], method: str = "classical",
+                      options: Optional[RetrievalOptions] = None, **overrides):
     """Scores of every live view (rows) against every demonstration (columns, corpus order).
+
+    ``options`` and ``overrides`` as for :func:`retrieve`.
 
     Returns
     -------
@@ -891,6 +968,7 @@ def similarity_matrix(corpus, lives: Sequence[Observation], method: str = "class
     corpus = _as_corpus(corpus)
     demos = list(corpus.demos if isinstance(corpus, Corpus) else corpus)
     names = tuple(d.name for d in demos)
-    rankings = [retrieve(corpus, obs, method, **options) for obs in lives]
+    options = _options(options, overrides)
+    rankings = [retrieve(corpus, obs, method, options) for obs in lives]
     S = np.array([[r.score_of(n) for n in names] for r in rankings])
     return names, S, rankings

@@ -267,3 +267,17 @@ def test_second_looks_find_the_jenga_block_beside_a_duck():
     assert again.best == "jenga" and again.detail["confirm"]["jenga"] > 2 * again.detail["confirm"]["mug"]
     X_mug = bot.second_look_pose("mug", first.detail["shift"]["mug"])
     np.testing.assert_allclose(X_end[:3, 3], X_mug[:3, 3], atol=0.002)
+
+
+def test_options_object_and_keywords_agree(corpus, lives):
+    """:class:`RetrievalOptions` (issue 14): keywords build one; both give the same ranking."""
+    from litebot.retrieval import RetrievalError, RetrievalOptions
+
+    live = lives["mug+lego", "look"]
+    by_keywords = retrieve(corpus, live, near_m=0.18, top_k=2)
+    by_object = retrieve(corpus, live, "classical", RetrievalOptions(near_m=0.18, top_k=2))
+    assert by_keywords.names == by_object.names
+    assert np.array_equal(by_keywords.scores, by_object.scores)
+    assert RetrievalOptions().blob_options() == {}
+    with pytest.raises(RetrievalError, match="unknown retrieval options"):
+        retrieve(corpus, live, near=0.18)
