@@ -294,22 +294,61 @@ def _world_class(simulator: str):
         raise EvalError(str(e)) from None
 
 
-def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.ndarray],
-              perturbation: Perturbation = Perturbation(),
-              bot_factory: Optional[Callable] = None, simulator: str = "process",
-              table: str = "wood") -> dict:
-    """Run one trial in a fresh world and return its record.
-
-    Never raises for the trial's own sake: a crash is a failure whose message names the error.
+@dataclass(frozen=True)
+class TrialSettings:
+    """What every trial of a sweep shares: what :func:`run_sweep` ships to its workers.
 
     Parameters
     ----------
+    demos : str
+        The demonstration corpus's folder (``litebot.demo.load_corpus``), as the worker sees it.
+    demo_poses : dict of str -> ndarray of shape (4, 4)
+        True pose X_WO of each demonstration's object (:func:`demo_object_poses`), metres.
+    perturbation : Perturbation
+        Sim-to-real knobs (:mod:`litebot.sim.perturb`).
+    bot_factory : callable, optional
+        ``bot_factory(corpus, config)`` returns an object with ``run(robot)``; defaults to
+        ``litebot.bot.LiteBot``. It must be picklable for workers.
     simulator : {"process", "inline"}
         Build the world in a child process (:class:`~litebot.sim.process.WorldProcess`) or in
         this one (:class:`~litebot.sim.World`).
     table : {"wood", "grey"}
         The table's look (``World(table=...)``): its wood texture, or flat grey as in the
         thesis's images.
+    """
+
+    demos: str
+    demo_poses: Dict[str, np.ndarray]
+    perturbation: Perturbation = Perturbation()
+    bot_factory: Optional[Callable] = None
+    simulator: str = "process"
+    table: str = "wood"
+
+
+def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.ndarray],
+              perturbation: Perturbation = Perturbation(),
+              bot_factory: Optional[Callable] = None, simulator: str = "process",
+              table: str = "wood") -> dict:
+    """Run one trial in a fresh world and return its record: :func:`trial_record` with the
+    :class:`TrialSettings` built from the arguments (this positional form is kept for
+    ``benchmarks/align.py --ab``, which runs it against older commits too)."""
+    return trial_record(trial, run, TrialSettings(demos, demo_poses, perturbation, bot_factory,
+                                                  simulator, table))
+
+
+def trial_record(trial: Trial, run: RunSpec, settings: TrialSettings) -> dict:
+    """Run one trial in a fresh world and return its record.
+
+    Never raises for the trial's own sake: a crash is a failure whose message names the error.
+
+    Parameters
+    ----------
+    trial : Trial
+    run : RunSpec
+        The preset, method and overrides of the bot's config.
+    settings : TrialSettings
+        The corpus, the demonstrations' object poses, the perturbation, the bot factory, the
+        simulator's placement and the table.
 
     Returns
     -------
@@ -318,18 +357,14 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
         "rss_increase_mib": float, "simulator_peak_rss_mib": float (the world's process; NaN
         inline), "excluded": bool, "traceback": str or None}``.
     """
-    from .sim.perturb import PerturbedRobot
-
-    world_class = _world_class(simulator)
-
+    world_class = _world_class(settings.simulator)
     t0 = time.perf_counter()
     record = {k: None for k in TRIAL_FIELDS}
     record.update(id=trial.id, task=trial.task, chosen_demo="", success=False, matches=0,
                   iterations=0, align_seconds=float("nan"))
     out = {"trial": record, "excluded": False, "traceback": None}
     config = make_config(run)
-    corpus = _load_corpus(demos)
-    factory = bot_factory or _real_bot
+    corpus = _load_corpus(settings.demos)
     world = None
     # the worker's peak from here on: a worker that ran another preset's trials (the thesis
     # preset's 10,000 keypoints a side) must not lend this trial its high-water mark
@@ -338,7 +373,8 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
         try:
             world = world_class.from_trial(trial, image_size=getattr(config, "image_size", 512),
                                            renderer=getattr(config, "renderer", "auto"),
-                                           light_direction=perturbation.light, table=table,
+                                           light_direction=settings.perturbation.light,
+                                           table=settings.table,
                                            segmentation=getattr(config, "needs_segmentation", True),
                                            # no pictures: only the wrist looks, and it
                                            # never sees links 3-7 (litebot.sim.urdfs)
@@ -347,35 +383,7 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
                 record["failure"] = FELL_OFF
                 out["excluded"] = True
             else:
-                X_WO_live = world.object_pose(trial.task)
-                robot = PerturbedRobot(world, perturbation, trial.id) if perturbation.touches_camera else world
-                try:
-                    # the thesis's own memory test (4.3) named the right demonstration by hand
-                    named = (next((d.name for d in corpus if d.task == trial.task), None)
-                             if config.retrieval == "fixed" and not config.fixed_demo else None)
-                    bot = factory(corpus, config)
-                    result = bot.run(robot, demo=named) if named else bot.run(robot)
-                    got = _read_result(result)
-                except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
-                    got = {"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
-                           "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}",
-                           "status": "crashed", "converged": None}
-                    out["traceback"] = traceback.format_exc()
-                chosen_task = next((d.task for d in corpus if d.name == got["chosen_demo"]), None)
-                offset = got["offset"] if got["offset"] is not None else np.eye(4)
-                record.update({k: got.get(k) for k in ("chosen_demo", "matches", "iterations",
-                                                        "align_seconds", "status", "converged")})
-                record["chosen_task"] = chosen_task
-                record.update(_errors(offset, trial.task, demo_poses[chosen_task or trial.task], X_WO_live))
-                if out["traceback"] is None:
-                    outcome = world.check(trial.task)
-                    record["success"] = bool(outcome)
-                    record["held_start"] = outcome.details.get("held_start")
-                    record["held_end"] = outcome.details.get("held")
-                    record["failure"] = None if outcome else (outcome.message if not got["failure"]
-                                                              else f"{got['failure']}; {outcome.message}")
-                else:
-                    record["failure"] = got["failure"]
+                _run_in_world(world, trial, config, corpus, settings, out)
         except Exception as e:
             record["failure"] = f"{type(e).__name__}: {e}"
             record["status"] = "crashed"
@@ -389,6 +397,48 @@ def run_trial(trial: Trial, run: RunSpec, demos: str, demo_poses: Dict[str, np.n
     out.update(peak_rss_mib=_peak_rss_mib(), rss_increase_mib=max(0.0, rss.peak - rss.baseline),
                simulator_peak_rss_mib=float("nan") if sim_peak is None else sim_peak)
     return to_jsonable(out)
+
+
+def _run_bot(corpus, config, robot, task: str, factory) -> tuple:
+    """The bot's run on ``robot``, read (:func:`_read_result`), and the traceback of a crash."""
+    try:
+        # the thesis's own memory test (4.3) named the right demonstration by hand
+        named = (next((d.name for d in corpus if d.task == task), None)
+                 if config.retrieval == "fixed" and not config.fixed_demo else None)
+        bot = factory(corpus, config)
+        result = bot.run(robot, demo=named) if named else bot.run(robot)
+        return _read_result(result), None
+    except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
+        return ({"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
+                 "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}",
+                 "status": "crashed", "converged": None}, traceback.format_exc())
+
+
+def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, out: dict) -> None:
+    """Run the bot in a world whose object stands on the table; fill ``out["trial"]``."""
+    from .sim.perturb import PerturbedRobot
+
+    record, perturbation = out["trial"], settings.perturbation
+    X_WO_live = world.object_pose(trial.task)
+    robot = PerturbedRobot(world, perturbation, trial.id) if perturbation.touches_camera else world
+    got, out["traceback"] = _run_bot(corpus, config, robot, trial.task,
+                                     settings.bot_factory or _real_bot)
+    chosen_task = next((d.task for d in corpus if d.name == got["chosen_demo"]), None)
+    offset = got["offset"] if got["offset"] is not None else np.eye(4)
+    record.update({k: got.get(k) for k in ("chosen_demo", "matches", "iterations",
+                                            "align_seconds", "status", "converged")})
+    record["chosen_task"] = chosen_task
+    record.update(_errors(offset, trial.task, settings.demo_poses[chosen_task or trial.task],
+                          X_WO_live))
+    if out["traceback"] is None:
+        outcome = world.check(trial.task)
+        record["success"] = bool(outcome)
+        record["held_start"] = outcome.details.get("held_start")
+        record["held_end"] = outcome.details.get("held")
+        record["failure"] = None if outcome else (outcome.message if not got["failure"]
+                                                  else f"{got['failure']}; {outcome.message}")
+    else:
+        record["failure"] = got["failure"]
 
 
 def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES,
@@ -560,14 +610,9 @@ def _prepare_out(out: Path, header: dict, resume: bool, force: bool) -> Dict[str
     return done
 
 
-def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: Sequence[str] = (),
-              jobs: int = 1, backend: str = "loky", scheduler: Optional[str] = None,
-              resume: bool = False, force: bool = False, demos="data/demos",
-              limit: Optional[int] = None, perturbation: Perturbation = Perturbation(),
-              overrides: Optional[dict] = None, bot_factory: Optional[Callable] = None,
-              demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True,
-              simulator: str = "process", table: Optional[str] = None) -> dict:
-    """Run a suite for each preset (times each method) and write the results to ``out``.
+@dataclass(frozen=True)
+class SweepSettings:
+    """Everything :func:`run_sweep` is told, in one object (its keywords build one).
 
     Parameters
     ----------
@@ -584,6 +629,8 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         Worker processes (joblib ``n_jobs``; -1 all cores).
     backend : {"loky", "dask"}
         joblib's backend; ``"dask"`` runs on a ``distributed.Client(scheduler)``.
+    scheduler : str, optional
+        The Dask scheduler's address; a local cluster when None.
     resume, force : bool
         Complete the sweep in ``out`` / overwrite it.
     demos : str or Path
@@ -603,6 +650,8 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
         ``litebot.bot.LiteBot``. It must be picklable for workers.
     demo_poses : dict of str -> ndarray of shape (4, 4), optional
         :func:`demo_object_poses`, when already computed.
+    progress : bool
+        Show a progress bar.
     simulator : {"process", "inline"}
         Each trial's world in a child process of the worker (LiteBot's peak RSS is then its
         own, the simulator's is reported apart as ``simulator_peak_rss_mib``), or in the worker
@@ -610,62 +659,116 @@ def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: S
     table : {"wood", "grey"}, optional
         The table's look in every trial; by default the corpus's (``meta.extra["table"]``, which
         ``data/record_demos.py --table`` writes; wood when absent).
+    """
+
+    suite_path: object
+    out: object
+    presets: Sequence[str] = ("default",)
+    methods: Sequence[str] = ()
+    jobs: int = 1
+    backend: str = "loky"
+    scheduler: Optional[str] = None
+    resume: bool = False
+    force: bool = False
+    demos: object = "data/demos"
+    limit: Optional[int] = None
+    perturbation: Perturbation = Perturbation()
+    overrides: Optional[dict] = None
+    bot_factory: Optional[Callable] = None
+    demo_poses: Optional[Dict[str, np.ndarray]] = None
+    progress: bool = True
+    simulator: str = "process"
+    table: Optional[str] = None
+
+
+def run_sweep(suite_path, out, presets: Sequence[str] = ("default",), methods: Sequence[str] = (),
+              jobs: int = 1, backend: str = "loky", scheduler: Optional[str] = None,
+              resume: bool = False, force: bool = False, demos="data/demos",
+              limit: Optional[int] = None, perturbation: Perturbation = Perturbation(),
+              overrides: Optional[dict] = None, bot_factory: Optional[Callable] = None,
+              demo_poses: Optional[Dict[str, np.ndarray]] = None, progress: bool = True,
+              simulator: str = "process", table: Optional[str] = None) -> dict:
+    """Run a suite for each preset (times each method) and write the results to ``out``.
+
+    The parameters are the fields of :class:`SweepSettings`, which this builds for
+    :func:`sweep`.
 
     Returns
     -------
     dict
         What ``results.json`` holds.
     """
-    suite = load_suite(suite_path)
-    overrides = dict(overrides or {})
-    # the live camera is the one the demonstrations were recorded with, unless told otherwise
-    corpus = _load_corpus(str(demos))
-    first = next(iter(corpus))
+    return sweep(SweepSettings(suite_path, out, presets, methods, jobs, backend, scheduler, resume,
+                               force, demos, limit, perturbation, overrides, bot_factory,
+                               demo_poses, progress, simulator, table))
+
+
+def _sweep_runs(settings: SweepSettings, first) -> List[RunSpec]:
+    """The runs, each config checked, with the live camera the demonstrations were recorded
+    with unless the overrides say otherwise."""
+    overrides = dict(settings.overrides or {})
     overrides.setdefault("image_size", int(first.meta.image_size[0]))
     overrides.setdefault("renderer", first.meta.renderer)
-    table = table or first.meta.extra.get("table", "wood")
-    if table not in ("wood", "grey"):
-        raise EvalError(f"table must be 'wood' or 'grey', got {table!r}")
-    runs = [RunSpec(p, m, overrides) for p in presets for m in (list(methods) or [None])]
+    runs = [RunSpec(p, m, overrides) for p in settings.presets
+            for m in (list(settings.methods) or [None])]
     check_runs(runs)
-    _world_class(simulator)  # an unknown placement fails here, before anything runs
+    _world_class(settings.simulator)  # an unknown placement fails here, before anything runs
     for run in runs:
         make_config(run)  # a bad override fails here, before anything runs
-    if limit is not None and limit < 1:
-        raise EvalError(f"limit must be >= 1, got {limit}")
-    trials = suite.trials[:limit]
-    out = Path(out)
-    header = _sweep_header(suite, suite_path, runs, perturbation, limit, simulator, table)
-    done = _prepare_out(out, header, resume, force)
-    client, context = _parallel_context(backend, jobs, scheduler)
+    return runs
+
+
+def sweep(settings: SweepSettings) -> dict:
+    """:func:`run_sweep` with its settings in one object.
+
+    Returns
+    -------
+    dict
+        What ``results.json`` holds.
+    """
+    s = settings
+    suite = load_suite(s.suite_path)
+    corpus = _load_corpus(str(s.demos))
+    first = next(iter(corpus))
+    table = s.table or first.meta.extra.get("table", "wood")
+    if table not in ("wood", "grey"):
+        raise EvalError(f"table must be 'wood' or 'grey', got {table!r}")
+    runs = _sweep_runs(s, first)
+    if s.limit is not None and s.limit < 1:
+        raise EvalError(f"limit must be >= 1, got {s.limit}")
+    trials = suite.trials[:s.limit]
+    out = Path(s.out)
+    header = _sweep_header(suite, s.suite_path, runs, s.perturbation, s.limit, s.simulator, table)
+    done = _prepare_out(out, header, s.resume, s.force)
+    client, context = _parallel_context(s.backend, s.jobs, s.scheduler)
     todo = [(run, t) for run in runs for t in trials if f"{run.key}|{t.id}" not in done]
-    # workers may start elsewhere (a Dask cluster's, in their own folders): ship a path that
-    # means the same there, not one relative to this process's working directory
-    demos = str(Path(demos).resolve())
     probe = [speed_probe_ms()]
     try:
         if todo:
-            poses = demo_poses if demo_poses is not None else demo_object_poses(simulator=simulator)
-            _run_todo(todo, out / "partial.jsonl", done, demos, poses, perturbation, bot_factory,
-                      context, progress, simulator, table)
+            poses = (s.demo_poses if s.demo_poses is not None
+                     else demo_object_poses(simulator=s.simulator))
+            # workers may start elsewhere (a Dask cluster's, in their own folders): ship a path
+            # that means the same there, not one relative to this process's working directory
+            shared = TrialSettings(str(Path(s.demos).resolve()), poses, s.perturbation,
+                                   s.bot_factory, s.simulator, table)
+            _run_todo(todo, out / "partial.jsonl", done, shared, context, s.progress)
     finally:
         if client is not None:
             client.close()
     probe.append(speed_probe_ms())
     results = assemble(suite.name, runs, trials, done,
-                       {**machine_info(jobs, backend, simulator, probe), "table": table}, perturbation)
+                       {**machine_info(s.jobs, s.backend, s.simulator, probe), "table": table},
+                       s.perturbation)
     write_outputs(results, out)
     return results
 
 
-def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_factory, context,
-              progress, simulator="process", table="wood") -> None:
+def _run_todo(todo, partial: Path, done: dict, settings: TrialSettings, context,
+              progress: bool) -> None:
     from tqdm.auto import tqdm
     with context, partial.open("a") as sink:
         parallel = Parallel(return_as="generator_unordered")
-        tasks = (delayed(_run_keyed)(run, trial, demos, poses, perturbation, bot_factory, simulator,
-                                     table)
-                 for run, trial in todo)
+        tasks = (delayed(_run_keyed)(run, trial, settings) for run, trial in todo)
         bar = tqdm(total=len(todo), desc="litebot eval", unit="trial", disable=not progress)
         try:
             for rec in parallel(tasks):
@@ -679,9 +782,8 @@ def _run_todo(todo, partial: Path, done: dict, demos, poses, perturbation, bot_f
             bar.close()
 
 
-def _run_keyed(run, trial, demos, poses, perturbation, bot_factory, simulator="process",
-               table="wood") -> dict:
-    rec = run_trial(trial, run, demos, poses, perturbation, bot_factory, simulator, table)
+def _run_keyed(run, trial, settings: TrialSettings) -> dict:
+    rec = trial_record(trial, run, settings)
     rec["run"] = run.key
     return rec
 

@@ -363,3 +363,28 @@ def test_speed_probe_is_the_median_time_of_the_documented_workload(monkeypatch):
     for again in matched[1:]:  # the same workload every time (fixed seed)
         np.testing.assert_array_equal(again[0], a)
         np.testing.assert_array_equal(again[1], b)
+
+
+def test_run_sweep_keywords_are_the_settings_fields():
+    """run_sweep builds a SweepSettings from its keywords in order (issue 14)."""
+    import dataclasses
+    import inspect
+
+    params = list(inspect.signature(run_sweep).parameters)
+    assert params == [f.name for f in dataclasses.fields(evaluate.SweepSettings)]
+    assert [p for p in inspect.signature(evaluate.run_trial).parameters][:4] == [
+        "trial", "run", "demos", "demo_poses"]
+
+
+def test_run_trial_positional_form_is_trial_record(poses):
+    """benchmarks/align.py --ab calls run_trial(trial, run, demos, poses) (issue 14): the same
+    record as trial_record with the TrialSettings those arguments make."""
+    trial = load_suite(SUITE)["lego-1"]
+    run = evaluate.RunSpec("default")
+    old = evaluate.run_trial(trial, run, "data/demos", poses, Perturbation(), StandStill, "inline")
+    new = evaluate.trial_record(trial, run, evaluate.TrialSettings("data/demos", poses,
+                                                                  bot_factory=StandStill,
+                                                                  simulator="inline"))
+    drop = set(evaluate.TIMING_FIELDS)
+    assert ({k: v for k, v in old["trial"].items() if k not in drop}
+            == {k: v for k, v in new["trial"].items() if k not in drop})
