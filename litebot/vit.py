@@ -19,6 +19,7 @@ never when ``litebot`` is imported.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -52,14 +53,9 @@ class WeightsMismatch(ValueError):
     mis-shaped keys); the message names the first offenders."""
 
 
-def _modules():
-    """The torch classes, defined on first use so that importing litebot never imports torch."""
-    global _MODULES
-    try:
-        return _MODULES
-    except NameError:
-        pass
-    import torch
+def _layers():
+    """The ViT's parts (patch embedding, transformer block), as torch classes defined on first
+    use; ``(PatchEmbed, Block)``."""
     from torch import nn
     import torch.nn.functional as F
 
@@ -106,6 +102,19 @@ def _modules():
             x = x + self.attn(self.norm1(x))
             return x + self.mlp(self.norm2(x))
 
+    return PatchEmbed, Block
+
+
+@functools.lru_cache(maxsize=None)
+def _modules():
+    """The ViT's torch class, defined on first use (once) so that importing litebot never
+    imports torch."""
+    import torch
+    from torch import nn
+    import torch.nn.functional as F
+
+    PatchEmbed, Block = _layers()
+
     class VisionTransformer(nn.Module):
         """ViT with a CLS token; ``forward`` returns the normalised CLS embedding (B, D)."""
 
@@ -142,8 +151,7 @@ def _modules():
                 tokens = block(tokens)
             return self.norm(tokens)[:, 0]
 
-    _MODULES = VisionTransformer
-    return _MODULES
+    return VisionTransformer
 
 
 def build_vit(arch: str = DEFAULT_ARCH, **dims):
