@@ -101,24 +101,8 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         trial = getattr(world, "trial", None)
         task = trial.task if trial is not None else "demo"
     recorder = Recorder(world, translate_step=translate_step, rotate_step=np.radians(rotate_step_deg))
-    layout = widgets.Layout(width="64px")
-    labels = {"gripper": "gripper", "context": "context", "keyframe": "keyframe", "undo": "undo",
-              "drop": "drop kf"}
-    buttons = {name: widgets.Button(description=labels.get(name, name),
-                                    layout=layout if name not in labels else widgets.Layout(width="90px"))
-               for name in Recorder.BUTTONS}
-    buttons["save"] = widgets.Button(description="save as", button_style="success")
-    buttons["keyframe"].button_style = "primary"
-    sliders = {
-        "step_cm": widgets.FloatSlider(value=100 * translate_step, min=0.5, max=10.0, step=0.5,
-                                       description="step (cm)"),
-        "turn_deg": widgets.FloatSlider(value=rotate_step_deg, min=1.0, max=45.0, step=1.0,
-                                        description="yaw step (deg)"),
-    }
-    for slider in sliders.values():
-        slider.style.description_width = "initial"
-        # they set the jog step for the next click and redraw nothing: the browser test knows
-        slider.add_class("litebot-setting")
+    buttons = _recorder_buttons(widgets)
+    sliders = _recorder_sliders(widgets, translate_step, rotate_step_deg)
     name = widgets.Text(value=f"my-{task}", description="name", layout=widgets.Layout(width="220px"))
     status = widgets.HTML()
     images = {"wrist": widgets.Image(format="png", width=WRIST_PX, height=WRIST_PX),
@@ -159,8 +143,54 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         buttons[button_name].on_click(on_press(button_name))
     buttons["save"].on_click(on_save)
 
+    panel = _recorder_layout(widgets, buttons, sliders, name, status, images)
+    panel.recorder = recorder
+    panel.buttons = buttons
+    panel.sliders = sliders
+    panel.name = name
+    panel.status = status
+    panel.images = images
+    panel.saved = None
+    panel.task = task
+    refresh()
+    return panel
+
+
+_JOG_WIDTH = "64px"
+
+
+def _recorder_buttons(widgets) -> dict:
+    """A Button for each name of ``Recorder.BUTTONS`` and ``"save"``."""
+    labels = {"gripper": "gripper", "context": "context", "keyframe": "keyframe", "undo": "undo",
+              "drop": "drop kf"}
+    buttons = {name: widgets.Button(description=labels.get(name, name),
+                                    layout=widgets.Layout(width=_JOG_WIDTH if name not in labels
+                                                          else "90px"))
+               for name in Recorder.BUTTONS}
+    buttons["save"] = widgets.Button(description="save as", button_style="success")
+    buttons["keyframe"].button_style = "primary"
+    return buttons
+
+
+def _recorder_sliders(widgets, translate_step: float, rotate_step_deg: float) -> dict:
+    """The jog steps: ``"step_cm"`` (centimetres) and ``"turn_deg"`` (degrees)."""
+    sliders = {
+        "step_cm": widgets.FloatSlider(value=100 * translate_step, min=0.5, max=10.0, step=0.5,
+                                       description="step (cm)"),
+        "turn_deg": widgets.FloatSlider(value=rotate_step_deg, min=1.0, max=45.0, step=1.0,
+                                        description="yaw step (deg)"),
+    }
+    for slider in sliders.values():
+        slider.style.description_width = "initial"
+        # they set the jog step for the next click and redraw nothing: the browser test knows
+        slider.add_class("litebot-setting")
+    return sliders
+
+
+def _recorder_layout(widgets, buttons: dict, sliders: dict, name, status, images: dict):
+    """The panel's boxes: the jog pad and controls on the left, the two views on the right."""
     b = buttons
-    pad = widgets.Label(layout=layout)
+    pad = widgets.Label(layout=widgets.Layout(width=_JOG_WIDTH))
     jog = widgets.VBox([
         widgets.HBox([pad, b["+x"], pad, b["+z"]]),
         widgets.HBox([b["+y"], pad, b["-y"], pad]),
@@ -175,14 +205,4 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         widgets.HBox([name, b["save"]]),
     ])
     views = widgets.VBox([widgets.HBox([images["wrist"], images["shoulder"]]), status])
-    panel = widgets.VBox([widgets.HBox([controls, views])])
-    panel.recorder = recorder
-    panel.buttons = buttons
-    panel.sliders = sliders
-    panel.name = name
-    panel.status = status
-    panel.images = images
-    panel.saved = None
-    panel.task = task
-    refresh()
-    return panel
+    return widgets.VBox([widgets.HBox([controls, views])])
