@@ -79,27 +79,14 @@ def noise_panel(studies, runs=None, name=None, kind="coordinate", keypoints=None
     from litebot.sim.groundtruth import THESIS_KEYPOINTS
     from litebot.viz.noise import _figure, draw_noise_panel
 
-    if not studies:
-        raise ValueError("noise_panel needs at least one object's correspondences")
-    if kind not in ("coordinate", "pixel"):
-        raise ValueError(f"kind must be 'coordinate' or 'pixel', got {kind!r}")
+    name = _check_noise_choice(studies, name, kind)
     runs = default_runs(200, 30) if runs is None else int(runs)
-    names = list(studies)
-    name = names[0] if name is None else name
-    if name not in studies:
-        raise KeyError(f"no correspondences for {name!r}; have {names}")
 
     def initial_k(n):
         return max(3, min(studies[n].count, THESIS_KEYPOINTS.get(n, 10)))
 
     k0 = initial_k(name) if keypoints is None else int(keypoints)
-    controls = {
-        "object": widgets.Dropdown(options=names, value=name, description="object"),
-        "noise": widgets.ToggleButtons(options=["coordinate", "pixel"], value=kind,
-                                       description="noise"),
-        "keypoints": widgets.IntSlider(value=k0, min=3, max=studies[name].count,
-                                       description="keypoints", continuous_update=False),
-    }
+    controls = _noise_controls(widgets, list(studies), name, kind, k0, studies[name].count)
     figure = _figure((10, 3.6))
     axes = figure.subplots(1, 2)
     image = widgets.Image(format="png")
@@ -126,11 +113,7 @@ def noise_panel(studies, runs=None, name=None, kind="coordinate", keypoints=None
         figure.tight_layout()
         state.png = _png(figure)
         image.value = state.png
-        s_t = state.curve.translation_fit[0]
-        unit = "m per m of noise" if k_ == "coordinate" else "m per pixel"
-        readout.value = (f"<b>{n}</b>, {k_} noise, {count} of {studies[n].count} keypoints: "
-                         f"translation slope {s_t:.4g} {unit}; rotation error at the largest noise "
-                         f"{state.curve.rotation_deg[-1]:.1f} deg")
+        readout.value = _noise_readout(n, k_, count, studies[n].count, state.curve)
 
     def object_changed(change):
         n = change["new"]
@@ -151,3 +134,38 @@ def noise_panel(studies, runs=None, name=None, kind="coordinate", keypoints=None
     panel.controls = controls
     panel.state = state
     return panel
+
+
+def _check_noise_choice(studies, name, kind) -> str:
+    """The object to show first (``name``, or the first of ``studies``), once the choice is
+    checked."""
+    if not studies:
+        raise ValueError("noise_panel needs at least one object's correspondences")
+    if kind not in ("coordinate", "pixel"):
+        raise ValueError(f"kind must be 'coordinate' or 'pixel', got {kind!r}")
+    names = list(studies)
+    name = names[0] if name is None else name
+    if name not in studies:
+        raise KeyError(f"no correspondences for {name!r}; have {names}")
+    return name
+
+
+def _noise_controls(widgets, names, name: str, kind: str, keypoints: int, count: int) -> dict:
+    """The object Dropdown, the noise ToggleButtons and the keypoints IntSlider (3 to ``count``)."""
+    return {
+        "object": widgets.Dropdown(options=names, value=name, description="object"),
+        "noise": widgets.ToggleButtons(options=["coordinate", "pixel"], value=kind,
+                                       description="noise"),
+        "keypoints": widgets.IntSlider(value=keypoints, min=3, max=count,
+                                       description="keypoints", continuous_update=False),
+    }
+
+
+def _noise_readout(name: str, kind: str, count: int, total: int, curve) -> str:
+    """The line under the figure: the translation slope and the rotation error at the largest
+    noise, for ``count`` of the object's ``total`` keypoints."""
+    s_t = curve.translation_fit[0]
+    unit = "m per m of noise" if kind == "coordinate" else "m per pixel"
+    return (f"<b>{name}</b>, {kind} noise, {count} of {total} keypoints: "
+            f"translation slope {s_t:.4g} {unit}; rotation error at the largest noise "
+            f"{curve.rotation_deg[-1]:.1f} deg")
