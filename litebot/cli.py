@@ -99,7 +99,6 @@ def cmd_run(args) -> int:
     from .demo import load_corpus
     from .sim import world_class
     from .resources import peak_rss_mib
-    from .transfer import motion_at
     from .viz.run import (FrameRecorder, error_curve_figure, iteration_matches_figure,
                           save_figure, write_gif)
 
@@ -145,8 +144,18 @@ def cmd_run(args) -> int:
                                    out / "error_curve.png"))
     written.append(write_gif(recorder.frames, out / "run.gif"))
 
+    _print_run(trial, config, world.renderer, bot, result, outcome, memory)
+    print(f"  total {result.timings.get('total', 0):.1f} s; wrote {len(written)} files to {out}/")
+    return 0 if outcome.success else 1
+
+
+def _print_run(trial, config, renderer: str, bot, result, outcome, memory: dict) -> None:
+    """``litebot run``'s summary: the demonstration chosen, each iteration, the offset, the
+    outcome and the memory."""
+    from .transfer import motion_at
+
     print(f"litebot run: trial {trial.id!r} (task {trial.task}), preset {config.name!r}, "
-          f"{config.image_size}px {world.renderer}")
+          f"{config.image_size}px {renderer}")
     r = result.ranking
     print(f"  demonstration: {result.demo!r} ({r.method}, score {r.best_score:.2f})"
           + (f" - {r.message}" if r.message else ""))
@@ -169,8 +178,6 @@ def cmd_run(args) -> int:
     print(f"  memory: peak RSS {memory['peak_rss_mib']:.0f} MiB LiteBot's process"
           + (f", {memory['simulator_peak_rss_mib']:.0f} MiB the simulator's"
              if memory["simulator_peak_rss_mib"] is not None else " (the simulator in it)"))
-    print(f"  total {result.timings.get('total', 0):.1f} s; wrote {len(written)} files to {out}/")
-    return 0 if outcome.success else 1
 
 
 def cmd_suite(args) -> int:
