@@ -50,7 +50,7 @@ from litebot.icp import ICPResult, icp, yaw_fan
 from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
 from litebot.keypoints import THESIS_ORB, Features, detect
 from litebot.lifting import lift_matches
-from litebot.matching import Matches, brute_force, gms, outlier_filter, segmentation_filter
+from litebot.matching import Matches, match_pipeline, segmentation_filter
 from litebot.retrieval import ALIKE_COLOUR, ALIKE_LOG_HEIGHT, colour_histogram
 from litebot.rotations import planar_yaw
 
@@ -675,35 +675,39 @@ def _fail(counts, seconds, message, **kw) -> MotionEstimate:
     return MotionEstimate(np.eye(4), "", counts, seconds, message=message, **kw)
 
 
-def _match(f_live, f_demo, obs_live, obs_demo, fg_live, fg_demo, config, seconds) -> Matches:
-    t0 = time.perf_counter()
-    m = brute_force(f_live, f_demo, cross_check=config.cross_check, ratio=config.ratio)
-    seconds["matching"] = time.perf_counter() - t0
-    if len(m.query) == 0:
-        return m
-    if config.use_gms:
-        t0 = time.perf_counter()
-        m = m.with_stage("gms", gms(m, **config.gms), time.perf_counter() - t0)
-        seconds["gms"] = time.perf_counter() - t0
-    if config.segmentation != "none":
-        t0 = time.perf_counter()
-        if config.segmentation == "sim":
-            if obs_live.segmentation is None or obs_demo.segmentation is None:
-                raise ValueError("segmentation='sim' needs the simulator's label maps; "
-                                 "use 'depth' with a real camera")
-            seg_l, seg_d, bg = obs_live.segmentation, obs_demo.segmentation, -1
-        else:
-            seg_l, seg_d, bg = fg_live.mask, fg_demo.mask, False
-        mask = segmentation_filter(m.uv_live, m.uv_demo, seg_l, seg_d, bg)
-        m = m.with_stage("segmentation", mask, time.perf_counter() - t0)
-        seconds["segmentation"] = time.perf_counter() - t0
-    if config.use_outlier_filter:
-        t0 = time.perf_counter()
-        keep = m.final
-        res = outlier_filter(m.uv_live[keep], m.uv_demo[keep], **config.outlier)
-        m = m.with_stage("outlier", res.mask, time.perf_counter() - t0, detail=res)
-        seconds["outlier"] = time.perf_counter() - t0
-    return m
+#: The estimate's wall-time keys for the stages of :func:`litebot.matching.match_pipeline`
+#: (brute force with its cross check and ratio test count as ``"matching"``).
+_MATCH_SECONDS = {"brute_force": "matching", "cross_check": "matching", "ratio": "matching",
+                  "gms": "gms", "segmentation": "segmentation", "outlier": "outlier"}
+
+
+def _match(f_live, f_demo, obs_live, obs_demo, fg_live, fg_demo, config) -> Matches:
+    """Brute force, GMS, the segmentation filter and the outlier filter as ``config`` chooses
+    (3.7.2, 5.2): :func:`litebot.matching.match_pipeline`, the pipeline notebooks 05-06 teach;
+    the segmentation filter's labels are the simulator's (``"sim"``) or the depth foregrounds
+    (``"depth"``)."""
+    seg_l = seg_d = bg = None
+    if config.segmentation == "sim":
+        if obs_live.segmentation is None or obs_demo.segmentation is None:
+            raise ValueError("segmentation='sim' needs the simulator's label maps; "
+                             "use 'depth' with a real camera")
+        seg_l, seg_d, bg = obs_live.segmentation, obs_demo.segmentation, -1
+    elif config.segmentation == "depth":
+        seg_l, seg_d, bg = fg_live.mask, fg_demo.mask, False
+    return match_pipeline(f_live, f_demo, cross_check=config.cross_check, ratio=config.ratio,
+                          use_gms=config.use_gms, gms_params=config.gms, seg_live=seg_l,
+                          seg_demo=seg_d, seg_background=bg,
+                          use_outlier_filter=config.use_outlier_filter,
+                          outlier_params=config.outlier)
+
+
+def _match_seconds(matches: Matches) -> OrderedDict:
+    """Wall time of the matching stages under the estimate's names (:data:`_MATCH_SECONDS`)."""
+    out = OrderedDict(matching=0.0)
+    for name, s in matches.seconds.items():
+        key = _MATCH_SECONDS.get(name, name)
+        out[key] = out.get(key, 0.0) + s
+    return out
 
 
 def _solve(lifted, config) -> Alignment:
@@ -1154,7 +1158,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     n_in, share, rms_kp = 0, 0.0, float("inf")
     if f_live and demo.features:
         matches = _match(f_live, demo.features, obs_live, obs_demo, fg_live, demo.foreground,
-                         config, seconds)
+                         config)
+        seconds.update(_match_seconds(matches))
         counts.update(matches.counts)
         if matches:
             t0 = time.perf_counter()
