@@ -46,11 +46,13 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from .camera import transform_points
 from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
 from .foreground import Foreground
 from .lifting import lift_matches
 from .robot import MoveRefused, Observation, Robot, check_reach
-from .rotations import matrix_to_quat, planar_motion, pose_to_matrix, quat_slerp
+from .rotations import (matrix_angle_between, matrix_to_quat, planar_motion, pose_to_matrix,
+                        quat_slerp)
 
 LOOPS = ("closed", "thesis")
 
@@ -244,17 +246,12 @@ def clipped_step(X_from: np.ndarray, X_to: np.ndarray, max_step_m: float,
     keeping the translation under ``max_step_m`` metres and the rotation under ``max_step_deg``
     degrees (positions linear, orientation by slerp), ndarray of shape (4, 4)."""
     dist = float(np.linalg.norm(X_to[:3, 3] - X_from[:3, 3]))
-    R = X_to[:3, :3] @ X_from[:3, :3].T
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    angle = _angle_deg(X_from, X_to)
     s = min(1.0, max_step_m / dist if dist > 0 else 1.0, max_step_deg / angle if angle > 0 else 1.0)
     if s >= 1.0:
         return np.array(X_to, dtype=float)
     q = quat_slerp(matrix_to_quat(X_from[:3, :3]), matrix_to_quat(X_to[:3, :3]), s)
     return pose_to_matrix((1 - s) * X_from[:3, 3] + s * X_to[:3, 3], q)
-
-
-def _to_frame(X_AB: np.ndarray, p_B: np.ndarray) -> np.ndarray:
-    return p_B @ X_AB[:3, :3].T + X_AB[:3, 3]
 
 
 def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation,
@@ -288,7 +285,7 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
     p_C_live, _ = depth_to_points(live.depth, live.K, live.far, mask)
     if len(p_C_live) < 3:
         return float("inf")
-    p_C_demo = _to_frame(np.linalg.inv(X_WC_demo), p_W_demo)
+    p_C_demo = transform_points(np.linalg.inv(X_WC_demo), p_W_demo)
     d = np.sort(cKDTree(p_C_live).query(p_C_demo)[0])
     return float(1000.0 * d[:max(1, int(trim * len(d)))].mean())
 
@@ -379,9 +376,10 @@ def _move_or_halve(robot, X_here, X_next, config, seconds, tries: int = 3):
     return X_here, why
 
 
-def _angle_deg(X_a, X_b) -> float:
-    R = X_b[:3, :3] @ X_a[:3, :3].T
-    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+def _angle_deg(X_a: np.ndarray, X_b: np.ndarray) -> float:
+    """The turn from pose ``X_a`` to pose ``X_b`` (4, 4), degrees."""
+    # the inverses' angle is the same; in this order the trace is that of R_b R_a^T, the step
+    return float(np.degrees(matrix_angle_between(X_b[:3, :3].T, X_a[:3, :3].T)))
 
 
 def _estimate(obs_demo, live, config, features, prior=None) -> MotionEstimate:

@@ -44,7 +44,7 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from litebot.camera import project_points
+from litebot.camera import project_points, transform_points
 from litebot.foreground import Foreground, foreground_from_depth
 from litebot.icp import ICPResult, icp, yaw_fan
 from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
@@ -617,10 +617,6 @@ def _visible(p_W: np.ndarray, obs, border: int) -> np.ndarray:
             & (uv[:, 1] >= border) & (uv[:, 1] < h - border))
 
 
-def _transform(X: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p @ X[:3, :3].T + X[:3, 3]
-
-
 def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFeatures:
     """The demonstration's foreground, keypoints and foreground points, once per demonstration.
 
@@ -731,8 +727,8 @@ def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:
     """Clip both clouds to what the other camera could see under ``res`` and refine once."""
     if not (res and config.covisible):
         return res
-    keep_s = _visible(_transform(res.X, src), obs_live, config.border_px)
-    keep_d = _visible(_transform(np.linalg.inv(res.X), dst), obs_demo, config.border_px)
+    keep_s = _visible(transform_points(res.X, src), obs_live, config.border_px)
+    keep_d = _visible(transform_points(np.linalg.inv(res.X), dst), obs_demo, config.border_px)
     if keep_s.mean() > 0.98 and keep_d.mean() > 0.98:
         return res
     if keep_s.sum() < 10 or keep_d.sum() < 10:
@@ -746,7 +742,7 @@ def _near_points(res, src, dst, config) -> np.ndarray | None:
     ``res``; None when that cannot be asked (no fit, no ``near_m``, too few points)."""
     if not res or config.near_m is None or len(dst) < 10:
         return None
-    dist, _ = cKDTree(_transform(res.X, src)).query(dst, distance_upper_bound=config.near_m)
+    dist, _ = cKDTree(transform_points(res.X, src)).query(dst, distance_upper_bound=config.near_m)
     keep = np.isfinite(dist)
     return keep if keep.sum() >= 10 else None
 
@@ -759,7 +755,7 @@ def _within_reach(res, src, dst, margin_m: float = 0.01) -> np.ndarray | None:
         return None
     c = src.mean(axis=0)
     reach = float(np.linalg.norm(src[:, :2] - c[:2], axis=1).max()) + margin_m
-    keep = np.linalg.norm(dst[:, :2] - _transform(res.X, c[None])[0, :2], axis=1) <= reach
+    keep = np.linalg.norm(dst[:, :2] - transform_points(res.X, c[None])[0, :2], axis=1) <= reach
     return keep if keep.sum() >= 10 else None
 
 
@@ -831,8 +827,8 @@ def free_space_share(X: np.ndarray, src: np.ndarray, dst: np.ndarray, obs_live, 
     it, so it tells a repeating pattern's true placement from one slid by a period when one of
     the views sees the pattern's end (the first domino of a line and the table before it).
     """
-    c_s, n_s = _seen_through(_transform(X, src), obs_live, tol)
-    c_d, n_d = _seen_through(_transform(np.linalg.inv(X), dst), obs_demo, tol)
+    c_s, n_s = _seen_through(transform_points(X, src), obs_live, tol)
+    c_d, n_d = _seen_through(transform_points(np.linalg.inv(X), dst), obs_demo, tol)
     return max(c_s / max(n_s, 1), c_d / max(n_d, 1))
 
 
@@ -922,7 +918,7 @@ def _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior, share=
     gap = _wrap(planar_yaw(chosen.X[:3, :3]) - yaw_prior)
     if abs(gap) <= np.radians(config.twin_deg):
         return None
-    centre = _transform(chosen.X, src).mean(axis=0)
+    centre = transform_points(chosen.X, src).mean(axis=0)
     for turn in sorted((k * np.pi / 2 for k in (1, 2, 3)), key=lambda t: abs(_wrap(gap + t))):
         if abs(_wrap(gap + turn)) >= abs(gap):
             break
@@ -1050,7 +1046,7 @@ def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
         return None
     tree, best, best_key = cKDTree(dst), None, None
     for X in slides:
-        moved = _transform(X, src)
+        moved = transform_points(X, src)
         seen = _visible(moved, obs_live, config.border_px)
         if seen.mean() < need_visible:
             continue

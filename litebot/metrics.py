@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from litebot.rotations import matrix_angle_between
+
 
 def _rotation(R, name):
     R = np.asarray(R, float)
@@ -39,8 +41,7 @@ def rotation_error(R_est: np.ndarray, R_true: np.ndarray) -> float:
     >>> round(rotation_error(np.eye(3), [[c, -s, 0], [s, c, 0], [0, 0, 1]]), 6)
     60.0
     """
-    E = _rotation(R_est, "R_est").T @ _rotation(R_true, "R_true")
-    return float(np.degrees(np.arccos(np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0))))
+    return float(np.degrees(matrix_angle_between(_rotation(R_est, "R_est"), _rotation(R_true, "R_true"))))
 
 
 def _about(axis, angle) -> np.ndarray:

@@ -625,7 +625,8 @@ def matrix_angle_between(R0, R1):
 
     The trace of a rotation by ``theta`` is ``1 + 2 cos theta``; the argument is clipped to
     ``[-1, 1]`` so rounding cannot produce NaN. Less accurate than :func:`quat_angle_between`
-    for angles below about 1e-4 rad.
+    for angles below about 1e-4 rad. The package's one rotation angle: the rotation error
+    (:func:`litebot.metrics.rotation_error`) and the alignment loop's step sizes use it.
 
     Parameters
     ----------
@@ -638,7 +639,7 @@ def matrix_angle_between(R0, R1):
     """
     R0 = _check_matrix(R0, 3, "R0")
     R1 = _check_matrix(R1, 3, "R1")
-    trace = np.sum(R0 * R1, axis=(-2, -1))  # tr(R0^T R1) without forming the product
+    trace = np.trace(np.swapaxes(R0, -1, -2) @ R1, axis1=-2, axis2=-1)
     return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
 
 
