@@ -49,7 +49,7 @@ from litebot.foreground import Foreground, foreground_from_depth
 from litebot.icp import ICPResult, icp, yaw_fan
 from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
 from litebot.keypoints import THESIS_ORB, Features, detect
-from litebot.lifting import lift_matches
+from litebot.lifting import Lifted, lift_matches
 from litebot.matching import Matches, match_pipeline, segmentation_filter
 from litebot.retrieval import ALIKE_COLOUR, ALIKE_LOG_HEIGHT, colour_histogram
 from litebot.rotations import planar_yaw
@@ -666,11 +666,6 @@ def _no_features(obs, config) -> Features:
 
 # -- the estimate ------------------------------------------------------------------------------
 
-def _fail(counts, seconds, message, **kw) -> MotionEstimate:
-    seconds["total"] = sum(v for k, v in seconds.items() if k != "total")
-    return MotionEstimate(np.eye(4), "", counts, seconds, message=message, **kw)
-
-
 #: The estimate's wall-time keys for the stages of :func:`litebot.matching.match_pipeline`
 #: (brute force with its cross check and ratio test count as ``"matching"``).
 _MATCH_SECONDS = {"brute_force": "matching", "cross_check": "matching", "ratio": "matching",
@@ -1061,22 +1056,347 @@ def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
     return best
 
 
-def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_live, fg_demo,
-                  config: EstimateConfig, counts, residuals, repeated: bool = False, prior=None):
+# -- the stages of one capture -----------------------------------------------------------------
+#
+# :func:`estimate_motion` runs them in this order: foreground, keypoints, matches, solve,
+# object points, ICP, decision. Each returns what it found with its own wall times and counts,
+# which the estimate lists in the order the stages ran (:attr:`MotionEstimate.seconds`,
+# :attr:`MotionEstimate.counts`).
+
+@dataclass(frozen=True)
+class LiveForeground:
+    """Stage 1: the live capture's depth foreground (:mod:`litebot.foreground`, the stand-in
+    for the segmentation map of 5.2).
+
+    Attributes
+    ----------
+    foreground : Foreground or None
+        None when the config needs none (:attr:`EstimateConfig.needs_foreground`).
+    seconds : OrderedDict of str -> float
+        ``"foreground"``, seconds.
+    counts : OrderedDict of str -> int
+        ``"foreground_px"``, pixels.
+    message : str
+        Why there is none though one is needed. Falsy then.
+    """
+
+    foreground: Foreground | None
+    seconds: OrderedDict
+    counts: OrderedDict
+    message: str = ""
+
+    def __bool__(self) -> bool:
+        return not self.message
+
+
+def _live_foreground(obs_live, config: EstimateConfig) -> LiveForeground:
+    """Stage 1 on the live capture ``obs_live`` (:class:`LiveForeground`)."""
+    seconds, counts = OrderedDict(), OrderedDict()
+    if not config.needs_foreground:
+        return LiveForeground(None, seconds, counts)
+    t0 = time.perf_counter()
+    fg = _foreground(obs_live, config)
+    seconds["foreground"] = time.perf_counter() - t0
+    if not fg or not fg.mask.any():
+        return LiveForeground(fg, seconds, counts, "live capture: no foreground ("
+                              + (fg.message or "nothing stands above the table") + ")")
+    counts["foreground_px"] = int(np.count_nonzero(fg.mask))
+    return LiveForeground(fg, seconds, counts)
+
+
+@dataclass(frozen=True)
+class LiveKeypoints:
+    """Stage 2: the live capture's keypoints (3.7.1), inside its foreground (:func:`_detect`).
+
+    Attributes
+    ----------
+    features : Features
+    seconds : OrderedDict of str -> float
+        ``"orb"``, seconds (whichever the detector).
+    counts : OrderedDict of str -> int
+        ``"keypoints_live"`` and the demonstration's, ``"keypoints_demo"``.
+    """
+
+    features: Features
+    seconds: OrderedDict
+    counts: OrderedDict
+
+
+def _live_keypoints(obs_live, fg_live: Foreground | None, demo: DemoFeatures,
+                    config: EstimateConfig) -> LiveKeypoints:
+    """Stage 2 on the live capture ``obs_live`` with its foreground ``fg_live``."""
+    t0 = time.perf_counter()
+    features = _detect(obs_live.rgb, fg_live, config)
+    seconds = OrderedDict(orb=time.perf_counter() - t0)
+    return LiveKeypoints(features, seconds, OrderedDict(keypoints_live=len(features),
+                                                        keypoints_demo=len(demo.features)))
+
+
+@dataclass(frozen=True)
+class KeypointMatches:
+    """Stage 3: live to demonstration matches, each filter a mask (3.7.2, :func:`_match`).
+
+    Attributes
+    ----------
+    matches : Matches or None
+        None when either side has no keypoints.
+    seconds : OrderedDict of str -> float
+        ``"matching"`` (brute force and its cross check), ``"gms"``, ``"segmentation"``,
+        ``"outlier"``: those that ran, seconds.
+    counts : OrderedDict of str -> int
+        :attr:`litebot.matching.Matches.counts`: candidates and the survivors of each filter.
+    """
+
+    matches: Matches | None
+    seconds: OrderedDict
+    counts: OrderedDict
+
+
+def _keypoint_matches(f_live: Features, demo: DemoFeatures, obs_live, obs_demo,
+                      fg_live: Foreground | None, config: EstimateConfig) -> KeypointMatches:
+    """Stage 3 between the live keypoints ``f_live`` and the demonstration's."""
+    if not (f_live and demo.features):
+        return KeypointMatches(None, OrderedDict(), OrderedDict())
+    m = _match(f_live, demo.features, obs_live, obs_demo, fg_live, demo.foreground, config)
+    return KeypointMatches(m, _match_seconds(m), m.counts)
+
+
+@dataclass(frozen=True)
+class KeypointSolve:
+    """Stage 4: the kept matches lifted to the world frame with each capture's camera pose (3.8)
+    and the modified Kabsch-Umeyama over them (Algorithm 1; RANSAC unless ``config.ransac`` is
+    off, as in the thesis).
+
+    Attributes
+    ----------
+    lifted : Lifted or None
+        None without a kept match.
+    alignment : Alignment or None
+        None with fewer than three lifted matches.
+    n_inliers : int
+    inlier_share : float
+        Of the lifted matches.
+    rms : float
+        Of the solve on its inliers, metres (``inf`` without one).
+    reliable : bool
+        At least ``config.min_inliers`` inliers and ``config.min_inlier_share`` of the lifted
+        matches: trusted with the yaw.
+    seconds : OrderedDict of str -> float
+        ``"lifting"``, ``"solve"``: those that ran, seconds.
+    counts : OrderedDict of str -> int
+        ``"lifted"`` (when something was), ``"inliers"``.
+    """
+
+    lifted: Lifted | None
+    alignment: Alignment | None
+    n_inliers: int
+    inlier_share: float
+    rms: float
+    reliable: bool
+    seconds: OrderedDict
+    counts: OrderedDict
+
+    @property
+    def uv_inliers(self) -> tuple:
+        """``(uv_live, uv_demo)`` of the inliers, each ndarray of shape (K, 2), or (None, None)
+        without a solve."""
+        if not self.alignment:
+            return None, None
+        inl = self.alignment.inliers
+        return self.lifted.uv_live[inl], self.lifted.uv_demo[inl]
+
+
+def _keypoint_solve(matches: Matches | None, obs_live, obs_demo,
+                    config: EstimateConfig) -> KeypointSolve:
+    """Stage 4 on the matches ``matches`` (None or falsy: nothing to solve)."""
+    seconds, counts = OrderedDict(), OrderedDict()
+    lifted = alignment = None
+    n_in, share, rms = 0, 0.0, float("inf")
+    if matches:
+        t0 = time.perf_counter()
+        uv_l, uv_d = matches.kept()
+        lifted = lift_matches(uv_l, uv_d, obs_live.depth, obs_demo.depth, obs_live.K,
+                              obs_demo.K, obs_live.X_WC, obs_demo.X_WC, far=obs_live.far)
+        seconds["lifting"] = time.perf_counter() - t0
+        counts["lifted"] = len(lifted)
+        if len(lifted) >= 3:
+            t0 = time.perf_counter()
+            alignment = _solve(lifted, config)
+            seconds["solve"] = time.perf_counter() - t0
+            if alignment:
+                n_in = int(alignment.inliers.sum())
+                share = n_in / len(lifted)
+                rms = alignment.rms
+    counts["inliers"] = n_in
+    reliable = bool(alignment) and n_in >= config.min_inliers and share >= config.min_inlier_share
+    return KeypointSolve(lifted, alignment, n_in, share, rms, reliable, seconds, counts)
+
+
+@dataclass(frozen=True)
+class ObjectPoints:
+    """The object's foreground points on both sides, each in its scene's world frame: the
+    component holding most keypoint inliers, else the one most like the demonstration's
+    object (:func:`_pick_object`).
+
+    Attributes
+    ----------
+    src : ndarray of shape (N, 3)
+        The demonstration's, metres.
+    dst : ndarray of shape (M, 3)
+        The live capture's, metres.
+    seconds : OrderedDict of str -> float
+        ``"cloud"``, seconds.
+    counts : OrderedDict of str -> int
+        ``"points_demo"``, ``"points_live"``.
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    seconds: OrderedDict
+    counts: OrderedDict
+
+
+def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
+                   solve: KeypointSolve, config: EstimateConfig) -> ObjectPoints:
+    """The live foreground lifted and clustered, and the object picked on both sides."""
+    t0 = time.perf_counter()
+    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    uv_in_live, uv_in_demo = solve.uv_inliers
+    in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
+    src = demo.cloud.p_W[in_demo]
+    like = colour = None
+    if config.shape_pick and len(src) >= 10:
+        like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
+    picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
+    if demo.parts > 1 and like is not None:
+        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
+                              obs_live.rgb, like[0], colour)
+    dst = cloud_live.p_W[picked]
+    if demo.parts == 1:
+        dst = dst[_main_part(dst, src, config.part_m)]
+    seconds = OrderedDict(cloud=time.perf_counter() - t0)
+    return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)))
+
+
+@dataclass(frozen=True)
+class ICPFit:
+    """Stage 5: ICP of the demonstration's object points onto the live ones about the table
+    normal (beyond the thesis; :func:`_icp_decide`), clipped to what both cameras could see.
+
+    Attributes
+    ----------
+    fit : ICPResult
+        Falsy when ICP failed.
+    decided : {"keypoints", "icp"}
+        Whose yaw it kept.
+    residuals : dict of str -> float
+        ``"fan"`` and ``"keypoints"`` (:attr:`MotionEstimate.residuals`), metres.
+    dst : ndarray of shape (M, 3)
+        The live points fitted: the object's, or those within its reach when another object
+        shared its cluster (the fit was then decided again on them).
+    seconds : OrderedDict of str -> float
+        ``"icp"``, seconds.
+    counts : OrderedDict of str -> int
+        ``"points_live"`` again when the live points were narrowed.
+    """
+
+    fit: ICPResult
+    decided: str
+    residuals: dict
+    dst: np.ndarray
+    seconds: OrderedDict
+    counts: OrderedDict
+
+
+def _icp_fit(points: ObjectPoints, solve: KeypointSolve, obs_live, obs_demo,
+             config: EstimateConfig, parts: int, prior: np.ndarray | None) -> ICPFit:
+    """Stage 5 on the object's points, started from the keypoints when they are reliable."""
+    t0 = time.perf_counter()
+    src, dst = points.src, points.dst
+    X_kp = solve.alignment.as_matrix() if solve.reliable else None
+    chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
+    chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
+    # (a line of parts reaches beyond what its demonstration's view saw of it: not for it)
+    near = _within_reach(chosen, src, dst) if parts == 1 else None
+    counts = OrderedDict()
+    if near is not None and near.mean() < config.redecide_share:
+        # another object shares the cluster (a distractor touching it in the image): decide
+        # again on the live points within the object's reach of where the fit put its centre;
+        # the mug's handle is then not outweighed by it, wherever the first fit turned it
+        dst = dst[near]
+        counts["points_live"] = len(dst)
+        chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
+        chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
+    return ICPFit(chosen, decided, residuals, dst, OrderedDict(icp=time.perf_counter() - t0), counts)
+
+
+@dataclass(frozen=True)
+class FitContext:
+    """What a fit is judged on: the object's points on both sides, the two captures, their
+    foregrounds and the keypoint matches (:func:`_disambiguate`).
+
+    Attributes
+    ----------
+    src, dst : ndarray of shape (N, 3) and (M, 3)
+        The demonstration's and the live object's points, each scene's world frame, metres.
+    obs_live, obs_demo : Observation
+    fg_live, fg_demo : Foreground or None
+    matches : Matches or None
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    obs_live: object
+    obs_demo: object
+    fg_live: Foreground | None = None
+    fg_demo: Foreground | None = None
+    matches: Matches | None = None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """Stage 6: the fit the captures' free space settles on (:func:`_disambiguate`, then the
+    symmetric twin nearer the prior and the refinement on the nearby live points).
+
+    Attributes
+    ----------
+    fit : ICPResult
+    decided : str
+        :attr:`MotionEstimate.decided`.
+    free_space : float or None
+        The fit's :func:`free_space_share`, when it was measured.
+    seconds : OrderedDict of str -> float
+        ``"free_space"``, seconds.
+    counts : OrderedDict of str -> int
+        ``"hypotheses"`` tried, when there were any to try.
+    """
+
+    fit: ICPResult
+    decided: str
+    free_space: float | None = None
+    seconds: OrderedDict = field(default_factory=OrderedDict)
+    counts: OrderedDict = field(default_factory=OrderedDict)
+
+
+def _disambiguate(chosen: ICPResult, decided: str, ctx: FitContext, config: EstimateConfig,
+                  repeated: bool = False, prior: np.ndarray | None = None) -> Decision:
     """Keep ``chosen`` unless it puts object where a camera saw empty space; then let the match
     hypotheses (refined by ICP) compete on that share, within ``hypothesis_rms_m`` of its RMS;
-    one replaces ``chosen`` only when it at least halves the share."""
+    one replaces ``chosen`` only when it at least halves the share. A ``repeated`` object (a
+    line of parts) also tries its slid placements and line hypotheses as they are, one of a
+    single part its turns (:func:`_judge_slides`, :func:`_judge_turns`)."""
     if not chosen or config.hypotheses <= 0:
-        return chosen, decided
+        return Decision(chosen, decided)
+    src, dst, obs_live, obs_demo = ctx.src, ctx.dst, ctx.obs_live, ctx.obs_demo
     share = free_space_share(chosen.X, src, dst, obs_live, obs_demo, config.free_space_m)
-    residuals["free_space"] = share
     if share <= config.free_space_share:
-        return chosen, decided
+        return Decision(chosen, decided, share)
     # (a period to slide by belongs to a line of parts: the others are turned instead, below)
     slides = _slide_hypotheses(chosen.X, dst, config.slide_m) if repeated else []
     lines = _line_hypotheses(src, dst, config.part_m, prior) if repeated else []
-    hyps = _match_hypotheses(matches, fg_live, fg_demo, obs_live, obs_demo, config) + slides
-    counts["hypotheses"] = len(hyps)
+    hyps = _match_hypotheses(ctx.matches, ctx.fg_live, ctx.fg_demo, obs_live, obs_demo,
+                             config) + slides
+    counts = OrderedDict(hypotheses=len(hyps))
     best, best_share = chosen, share
     for X in hyps:
         fit = _refine_covisible(_icp(src, dst, X, 1, config), src, dst, obs_live, obs_demo, config)
@@ -1092,23 +1412,60 @@ def _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches, fg_liv
         # placement fits looser than a slid one, so ICP's RMS would never let it compete)
         slid = _judge_slides(slides + lines, share, src, dst, obs_live, obs_demo, config)
         if slid is not None:
-            fit, residuals["free_space"] = slid
-            return fit, "slid"
+            return Decision(slid[0], "slid", slid[1], counts=counts)
     if best is chosen and not repeated:
         turned = _judge_turns(chosen, share, src, dst, obs_live, obs_demo, config)
         if turned is not None:
-            fit, residuals["free_space"] = turned
-            return fit, "turned"
+            return Decision(turned[0], "turned", turned[1], counts=counts)
     if best is chosen:
-        return chosen, decided
-    residuals["free_space"] = best_share
-    return best, "hypotheses"
+        return Decision(chosen, decided, share, counts=counts)
+    return Decision(best, "hypotheses", best_share, counts=counts)
+
+
+def _decide(icp_fit: ICPFit, ctx: FitContext, config: EstimateConfig, parts: int,
+            prior: np.ndarray | None) -> Decision:
+    """Stage 6: :func:`_disambiguate`, then a one-part object's twin nearer the ``prior``
+    (:func:`_twin_near_prior`), then the refinement on the live points near the fit."""
+    t0 = time.perf_counter()
+    d = _disambiguate(icp_fit.fit, icp_fit.decided, ctx, config, repeated=parts > 1, prior=prior)
+    fit, decided = d.fit, d.decided
+    if parts == 1 and decided in ("keypoints", "icp", "hypotheses"):
+        twin = _twin_near_prior(fit, ctx.src, ctx.dst, ctx.obs_live, ctx.obs_demo, config, prior,
+                                d.free_space)
+        if twin is not None:
+            fit, decided = twin, "symmetric"
+    if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest
+        fit = _refine_near(fit, ctx.src, ctx.dst, config)
+    return replace(d, fit=fit, decided=decided,
+                   seconds=OrderedDict(free_space=time.perf_counter() - t0))
+
+
+def _result(stages: list, X_motion: np.ndarray, decided: str, message: str = "",
+            **kw) -> MotionEstimate:
+    """The estimate, its ``counts`` and ``seconds`` those of ``stages`` in the order they ran
+    (``seconds["total"]`` their sum); the identity and falsy when there is a ``message``."""
+    counts, seconds = OrderedDict(), OrderedDict()
+    for stage in stages:
+        counts.update(stage.counts)
+        seconds.update(stage.seconds)
+    seconds["total"] = sum(seconds.values())
+    return MotionEstimate(np.eye(4) if message else X_motion, "" if message else decided, counts,
+                          seconds, message=message, **kw)
+
+
+def _fail(stages: list, message: str, **kw) -> MotionEstimate:
+    return _result(stages, np.eye(4), "", message, **kw)
 
 
 def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
                     demo_features: DemoFeatures | None = None,
                     prior: np.ndarray | None = None) -> MotionEstimate:
     """Estimate the object's motion from the demonstration scene to the live one.
+
+    The stages, each a function returning a small result: :func:`_live_foreground`,
+    :func:`_live_keypoints`, :func:`_keypoint_matches`, :func:`_keypoint_solve` (Algorithm 2
+    lines 4-7 with the thesis's config), then, with ``config.use_icp``, :func:`_object_points`,
+    :func:`_icp_fit` and :func:`_decide`.
 
     Parameters
     ----------
@@ -1131,114 +1488,42 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
         is no foreground, no keypoints and no ICP, or fewer than three lifted matches without ICP.
     """
     demo = demo_features if demo_features is not None else prepare_demo(obs_demo, config)
-    counts, seconds = OrderedDict(), OrderedDict()
     if not demo:
-        return _fail(counts, seconds, demo.message)
-    fg_live = cloud_live = None
-    if config.needs_foreground:
-        t0 = time.perf_counter()
-        fg_live = _foreground(obs_live, config)
-        seconds["foreground"] = time.perf_counter() - t0
-        if not fg_live or not fg_live.mask.any():
-            return _fail(counts, seconds, "live capture: no foreground ("
-                         + (fg_live.message or "nothing stands above the table") + ")")
-        counts["foreground_px"] = int(np.count_nonzero(fg_live.mask))
-
-    t0 = time.perf_counter()
-    f_live = _detect(obs_live.rgb, fg_live, config)
-    seconds["orb"] = time.perf_counter() - t0
-    counts["keypoints_live"], counts["keypoints_demo"] = len(f_live), len(demo.features)
-
-    matches = alignment = lifted = None
-    uv_in_live = uv_in_demo = None
-    n_in, share, rms_kp = 0, 0.0, float("inf")
-    if f_live and demo.features:
-        matches = _match(f_live, demo.features, obs_live, obs_demo, fg_live, demo.foreground,
-                         config)
-        seconds.update(_match_seconds(matches))
-        counts.update(matches.counts)
-        if matches:
-            t0 = time.perf_counter()
-            uv_l, uv_d = matches.kept()
-            lifted = lift_matches(uv_l, uv_d, obs_live.depth, obs_demo.depth, obs_live.K,
-                                  obs_demo.K, obs_live.X_WC, obs_demo.X_WC, far=obs_live.far)
-            seconds["lifting"] = time.perf_counter() - t0
-            counts["lifted"] = len(lifted)
-            if len(lifted) >= 3:
-                t0 = time.perf_counter()
-                alignment = _solve(lifted, config)
-                seconds["solve"] = time.perf_counter() - t0
-                if alignment:
-                    n_in = int(alignment.inliers.sum())
-                    share = n_in / len(lifted)
-                    rms_kp = alignment.rms
-                    uv_in_live = lifted.uv_live[alignment.inliers]
-                    uv_in_demo = lifted.uv_demo[alignment.inliers]
-    counts["inliers"] = n_in
-    reliable = bool(alignment) and n_in >= config.min_inliers and share >= config.min_inlier_share
-    kw = dict(n_inliers=n_in, inlier_share=share, rms_keypoints=rms_kp, alignment=alignment,
-              matches=matches, foreground=fg_live)
-
+        return _fail([], demo.message)
+    fg = _live_foreground(obs_live, config)
+    if not fg:
+        return _fail([fg], fg.message)
+    keypoints = _live_keypoints(obs_live, fg.foreground, demo, config)
+    matched = _keypoint_matches(keypoints.features, demo, obs_live, obs_demo, fg.foreground, config)
+    solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
+    stages = [fg, keypoints, matched, solve]
+    kw = dict(n_inliers=solve.n_inliers, inlier_share=solve.inlier_share, rms_keypoints=solve.rms,
+              alignment=solve.alignment, matches=matched.matches, foreground=fg.foreground)
     if not config.use_icp:
-        if not alignment:
-            why = (alignment.message if alignment is not None else
-                   f"{counts.get('lifted', 0)} lifted matches (need 3)" if matches else
+        if not solve.alignment:
+            f_live = keypoints.features
+            why = (solve.alignment.message if solve.alignment is not None else
+                   f"{solve.counts.get('lifted', 0)} lifted matches (need 3)" if matched.matches else
                    "no keypoint matches" if f_live else f"no live keypoints ({f_live.message})")
-            return _fail(counts, seconds, f"no keypoint estimate: {why}", **kw)
-        seconds["total"] = sum(seconds.values())
-        return MotionEstimate(alignment.as_matrix(), "keypoints", counts, seconds, **kw)
+            return _fail(stages, f"no keypoint estimate: {why}", **kw)
+        return _result(stages, solve.alignment.as_matrix(), "keypoints", **kw)
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
-    t0 = time.perf_counter()
-    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
-    in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
-    src = demo.cloud.p_W[in_demo]
-    like = colour = None
-    if config.shape_pick and len(src) >= 10:
-        like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
-    picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
-    if demo.parts > 1 and like is not None:
-        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
-                              obs_live.rgb, like[0], colour)
-    dst = cloud_live.p_W[picked]
-    if demo.parts == 1:
-        dst = dst[_main_part(dst, src, config.part_m)]
-    seconds["cloud"] = time.perf_counter() - t0
-    counts["points_demo"], counts["points_live"] = len(src), len(dst)
-    t0 = time.perf_counter()
-    X_kp = alignment.as_matrix() if reliable else None
-    chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
-    chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
-    # (a line of parts reaches beyond what its demonstration's view saw of it: not for it)
-    near = _within_reach(chosen, src, dst) if demo.parts == 1 else None
-    if near is not None and near.mean() < config.redecide_share:
-        # another object shares the cluster (a distractor touching it in the image): decide
-        # again on the live points within the object's reach of where the fit put its centre;
-        # the mug's handle is then not outweighed by it, wherever the first fit turned it
-        dst = dst[near]
-        counts["points_live"] = len(dst)
-        chosen, decided, residuals = _icp_decide(src, dst, X_kp, config, prior)
-        chosen = _refine_covisible(chosen, src, dst, obs_live, obs_demo, config)
-    seconds["icp"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    chosen, decided = _disambiguate(chosen, decided, src, dst, obs_live, obs_demo, matches,
-                                    fg_live, demo.foreground, config, counts, residuals,
-                                    repeated=demo.parts > 1, prior=prior)
-    if demo.parts == 1 and decided in ("keypoints", "icp", "hypotheses"):
-        twin = _twin_near_prior(chosen, src, dst, obs_live, obs_demo, config, prior,
-                                residuals.get("free_space"))
-        if twin is not None:
-            chosen, decided = twin, "symmetric"
-    if decided != "slid":  # ICP would drag a slid placement back to where it fits tightest
-        chosen = _refine_near(chosen, src, dst, config)
-    seconds["free_space"] = time.perf_counter() - t0
+    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config)
+    fitted = _icp_fit(points, solve, obs_live, obs_demo, config, demo.parts, prior)
+    ctx = FitContext(points.src, fitted.dst, obs_live, obs_demo, fg.foreground, demo.foreground,
+                     matched.matches)
+    decision = _decide(fitted, ctx, config, demo.parts, prior)
+    stages += [points, fitted, decision]
+    residuals = dict(fitted.residuals)
+    if decision.free_space is not None:
+        residuals["free_space"] = decision.free_space
+    chosen = decision.fit
     if not chosen:
-        if reliable:
-            seconds["total"] = sum(seconds.values())
-            return MotionEstimate(alignment.as_matrix(), "keypoints", counts, seconds,
-                                  residuals=residuals, **kw)
-        return _fail(counts, seconds, f"no estimate: keypoints unreliable ({n_in} inliers) and "
+        if solve.reliable:
+            return _result(stages, solve.alignment.as_matrix(), "keypoints", residuals=residuals,
+                           **kw)
+        return _fail(stages, f"no estimate: keypoints unreliable ({solve.n_inliers} inliers) and "
                      f"ICP failed: {chosen.message}", residuals=residuals, **kw)
-    seconds["total"] = sum(seconds.values())
-    return MotionEstimate(chosen.X, decided, counts, seconds, rms_icp=chosen.rms,
-                          residuals=residuals, icp=chosen, **kw)
+    return _result(stages, chosen.X, decision.decided, rms_icp=chosen.rms, residuals=residuals,
+                   icp=chosen, **kw)

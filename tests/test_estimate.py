@@ -507,7 +507,7 @@ def test_a_fit_contradicted_by_free_space_is_replaced_by_a_match_hypothesis():
     from collections import OrderedDict
 
     from litebot.camera import pixel_centres, pixels_to_world, project_points
-    from litebot.estimate import _disambiguate, _icp, free_space_share
+    from litebot.estimate import FitContext, _disambiguate, _icp, free_space_share
     from litebot.matching import Matches
 
     origin = np.array([0.5, 0.0, 0.0])  # the demonstration object's
@@ -537,15 +537,15 @@ def test_a_fit_contradicted_by_free_space_is_replaced_by_a_match_hypothesis():
     matches = Matches(np.arange(n), np.arange(n), np.zeros(n), uv_live, uv_demo,
                       OrderedDict(cross_check=np.ones(n, bool)))
 
-    counts, residuals = {}, {}
-    fit, decided = _disambiguate(chosen, "icp", src, dst, obs_live, obs_demo, matches, fg_live,
-                                 fg_demo, config, counts, residuals)
-    assert decided == "hypotheses" and counts["hypotheses"] >= 1
-    assert residuals["free_space"] <= config.free_space_share < share
+    ctx = FitContext(src, dst, obs_live, obs_demo, fg_live, fg_demo, matches)
+    decision = _disambiguate(chosen, "icp", ctx, config)
+    fit, decided = decision.fit, decision.decided
+    assert decided == "hypotheses" and decision.counts["hypotheses"] >= 1
+    assert decision.free_space <= config.free_space_share < share
     # against the true motion: the object's origin within 1 mm, the yaw within 1.5 degrees
     moved = fit.X[:3, :3] @ origin + fit.X[:3, 3]
     assert np.linalg.norm(moved - (X_true[:3, :3] @ origin + X_true[:3, 3])) < 0.001
     assert abs(np.degrees(np.arctan2(fit.X[1, 0], fit.X[0, 0])) - 40.0) < 1.5
-    kept, decided = _disambiguate(chosen, "icp", src, dst, obs_live, obs_demo, None, fg_live,
-                                  fg_demo, replace(config, n_turns=0), {}, {})
-    assert decided == "icp" and kept is chosen
+    kept = _disambiguate(chosen, "icp", FitContext(src, dst, obs_live, obs_demo, fg_live, fg_demo),
+                         replace(config, n_turns=0))
+    assert kept.decided == "icp" and kept.fit is chosen
