@@ -1,8 +1,10 @@
 """Aligning the wrist camera to the live object (thesis 3.9, Algorithm 2 lines 2-10).
 
-Two loops, both over the :class:`litebot.robot.Robot` protocol only (capture, ee_pose, move_to):
+Two loops, both over the :class:`litebot.robot.Robot` protocol only (capture, ee_pose, move_to),
+two functions that share the capture and estimate (:func:`_measure`), the checked move
+(:func:`_move_or_halve`) and the bounded search (:func:`_search`); :func:`align` runs one:
 
-``"thesis"``
+``"thesis"`` (:func:`thesis_loop`)
     Algorithm 2 as the thesis ran it. Each pass captures, matches, lifts both images' keypoints
     into the **world** frame with their own camera poses (3.8), solves the modified
     Kabsch-Umeyama with the live points as P and the demonstration points as Q (the end of 3.8:
@@ -15,7 +17,7 @@ Two loops, both over the :class:`litebot.robot.Robot` protocol only (capture, ee
     the loop ends after one pass: one-shot pose estimation, not servoing. (Were it above, each
     further pass would move the arm by the same ``t`` again; ``max_iterations`` bounds that.)
 
-``"closed"`` (default)
+``"closed"`` (default, :func:`closed_loop`)
     A closed loop in the **camera** frame. Each iteration captures and estimates the object's
     motion ``X_motion`` (demo world to live world) with :func:`litebot.estimate.estimate_motion`
     (robust matches, RANSAC, ICP). The camera must stand to the live object as the demo camera
@@ -290,8 +292,38 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
     return float(1000.0 * d[:max(1, int(trim * len(d)))].mean())
 
 
-def _inlier_pairs(est: MotionEstimate, obs_demo: Observation, obs_live: Observation):
-    """The solve's inlier keypoints, lifted in each camera's frame and in the world frame."""
+@dataclass(frozen=True)
+class InlierPairs:
+    """The solve's inlier keypoints lifted in each camera's frame and in the world frame (3.8).
+
+    Attributes
+    ----------
+    p_live_C, p_demo_C : ndarray of shape (K, 3)
+        The live and the demonstration ends, each in its own camera's frame, metres.
+    p_live_W, p_demo_W : ndarray of shape (K, 3)
+        The same in the world frame, metres.
+    """
+
+    p_live_C: np.ndarray
+    p_demo_C: np.ndarray
+    p_live_W: np.ndarray
+    p_demo_W: np.ndarray
+
+    @property
+    def camera_error_mm(self) -> float:
+        """Mean distance of the pairs in their camera frames, millimetres (the closed loop's
+        direct measurement, :attr:`Iteration.keypoint_error_mm`)."""
+        return float(1000 * np.linalg.norm(self.p_live_C - self.p_demo_C, axis=1).mean())
+
+    @property
+    def world_error_mm(self) -> float:
+        """Mean distance of the pairs in the world frame, millimetres (the thesis's error)."""
+        return float(1000 * np.linalg.norm(self.p_live_W - self.p_demo_W, axis=1).mean())
+
+
+def _inlier_pairs(est: MotionEstimate, obs_demo: Observation,
+                  obs_live: Observation) -> InlierPairs | None:
+    """The solve's inlier keypoints, lifted; None without three of them."""
     if est.matches is None or est.alignment is None or not est.alignment:
         return None
     uv_l, uv_d = est.matches.kept()
@@ -300,14 +332,18 @@ def _inlier_pairs(est: MotionEstimate, obs_demo: Observation, obs_live: Observat
     inl = est.alignment.inliers
     if len(inl) != len(lifted) or inl.sum() < 3:
         return None
-    return (lifted.p_live_C[inl], lifted.p_demo_C[inl], lifted.p_live_W[inl], lifted.p_demo_W[inl])
+    return InlierPairs(lifted.p_live_C[inl], lifted.p_demo_C[inl], lifted.p_live_W[inl],
+                       lifted.p_demo_W[inl])
 
 
-def _demo_points(est: MotionEstimate, features: DemoFeatures, pairs, n: int) -> np.ndarray | None:
+def _demo_points(est: MotionEstimate, features: DemoFeatures, pairs: InlierPairs | None,
+                 n: int) -> np.ndarray | None:
+    """Up to ``n`` of the demonstration object's points (its cloud, else the inlier keypoints),
+    world frame, ndarray of shape (N, 3); None without either."""
     if features.cloud is not None and len(features.cloud.p_W) >= 3:
         p = features.cloud.p_W
     elif pairs is not None:
-        p = pairs[3]
+        p = pairs.p_demo_W
     else:
         return None
     if len(p) > n:
@@ -428,6 +464,10 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
           demo_features: DemoFeatures | None = None) -> AlignResult:
     """Align the end effector to the live object, starting from the current pose (Algorithm 2).
 
+    Runs :func:`thesis_loop` or :func:`closed_loop` as ``config.loop`` says; both share the
+    capture, the estimate (:func:`_measure`), the checked move (:func:`_move_or_halve`) and the
+    bounded search (:func:`_search`).
+
     Parameters
     ----------
     robot : Robot
@@ -454,72 +494,225 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
     AlignmentFailed
         No estimate at the start pose nor at any pose of the bounded search.
     """
+    start = _start(robot, demo, estimate_config, demo_features)
+    loop = thesis_loop if config.loop == "thesis" else closed_loop
+    return loop(robot, start, config, estimate_config)
+
+
+@dataclass(frozen=True)
+class AlignStart:
+    """What both loops start from.
+
+    Attributes
+    ----------
+    obs_demo : Observation
+        The demonstration's context capture, the image to align to.
+    X_WE_demo : ndarray of shape (4, 4)
+        The end-effector pose it was captured at.
+    features : DemoFeatures
+        :func:`~litebot.estimate.prepare_demo` of it.
+    X_start : ndarray of shape (4, 4)
+        The end-effector pose the loop starts at (the bounded search returns to it).
+    t_start : float
+        :func:`time.perf_counter` at the call, seconds (for :attr:`AlignResult.align_seconds`).
+    """
+
+    obs_demo: Observation
+    X_WE_demo: np.ndarray
+    features: DemoFeatures
+    X_start: np.ndarray
+    t_start: float
+
+
+def _start(robot: Robot, demo, estimate_config: EstimateConfig,
+           demo_features: DemoFeatures | None) -> AlignStart:
     t_start = time.perf_counter()
     obs_demo = demo.context
     X_WE_demo = np.asarray(obs_demo.X_WE, dtype=float)
     features = demo_features if demo_features is not None else prepare_demo(obs_demo, estimate_config)
-    X_start = np.asarray(robot.ee_pose(), dtype=float)
+    return AlignStart(obs_demo, X_WE_demo, features, np.asarray(robot.ee_pose(), dtype=float), t_start)
+
+
+@dataclass(frozen=True)
+class Measured:
+    """One capture of a loop and its estimate (Algorithm 2 lines 3-6).
+
+    Attributes
+    ----------
+    live : Observation
+        The capture (the search's, when the loop's own gave no estimate).
+    estimate : MotionEstimate
+    X_WE : ndarray of shape (4, 4)
+        End-effector pose at the capture.
+    pairs : InlierPairs or None
+        The solve's inlier keypoints, lifted (:func:`_inlier_pairs`).
+    keypoint_error_mm : float
+        :attr:`InlierPairs.camera_error_mm`, ``nan`` without pairs.
+    seconds : OrderedDict of str -> float
+        The search's wall times (``"search_"`` and its stage) if it ran, then the estimate's.
+    """
+
+    live: Observation
+    estimate: MotionEstimate
+    X_WE: np.ndarray
+    pairs: Optional[InlierPairs]
+    keypoint_error_mm: float
+    seconds: OrderedDict
+
+
+def _measure(robot: Robot, start: AlignStart, live: Observation, i: int,
+             estimate_config: EstimateConfig, config: AlignConfig, searched: list) -> Measured:
+    """The estimate of capture ``i``, ``live``; without one, the bounded search's (the first
+    time; ``searched`` collects its poses) or :class:`AlignmentFailed` (after it)."""
+    # the motion the arm has made so far: of equally good yaws, the estimate keeps to it
+    prior = np.asarray(live.X_WE, dtype=float) @ np.linalg.inv(start.X_WE_demo)
+    est = _estimate(start.obs_demo, live, estimate_config, start.features, prior)
+    seconds = OrderedDict()
+    if not _usable(est, config.loop):
+        if searched:
+            raise AlignmentFailed(f"lost the object at iteration {i}: {est.message}", searched)
+        live, est, extra = _search(robot, start.obs_demo, start.X_start, estimate_config,
+                                   start.features, config, est.message or "no keypoint alignment",
+                                   searched)
+        seconds.update({f"search_{k}": v for k, v in extra.items()})
+    seconds.update(est.seconds)
+    pairs = _inlier_pairs(est, start.obs_demo, live)
+    kp_err = pairs.camera_error_mm if pairs is not None else float("nan")
+    return Measured(live, est, np.asarray(live.X_WE, dtype=float), pairs, kp_err, seconds)
+
+
+def _iteration(i: int, m: Measured, error_mm: float, step: np.ndarray, seconds: dict) -> Iteration:
+    est = m.estimate
+    return Iteration(i, m.X_WE, dict(est.counts), error_mm, m.keypoint_error_mm, step, est.decided,
+                     dict(seconds), est, m.live)
+
+
+def _finish(robot: Robot, start: AlignStart, config: AlignConfig, iterations: list,
+            converged: bool, reason: str, searched: list) -> AlignResult:
+    X_final = np.asarray(robot.ee_pose(), dtype=float)
+    return AlignResult(config.loop, iterations, X_final @ np.linalg.inv(start.X_WE_demo),
+                       start.X_WE_demo, X_final, converged, reason,
+                       time.perf_counter() - start.t_start, searched)
+
+
+def _stepped(robot: Robot, X_here: np.ndarray, X_next: np.ndarray, config: AlignConfig,
+             seconds: dict) -> tuple:
+    """Move towards ``X_next`` (:func:`_move_or_halve`): ``(step, why)``, the step taken
+    ``X_next X_here^-1`` (the identity when every try was refused) and why it was refused."""
+    X_next, unreachable = _move_or_halve(robot, X_here, X_next, config, seconds)
+    return (X_next @ np.linalg.inv(X_here) if not unreachable else np.eye(4)), unreachable
+
+
+def thesis_loop(robot: Robot, start: AlignStart, config: AlignConfig,
+                estimate_config: EstimateConfig) -> AlignResult:
+    """Algorithm 2 as the thesis ran it (the module docstring's ``"thesis"``): each pass moves
+    the end effector by the keypoint solve's ``t`` and turns it in place by its ``R`` (lines
+    7-9), then stops once the world-frame keypoint error is below the threshold (line 10)."""
+    iterations, searched = [], []
+    converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
+    seconds = OrderedDict()
+    live = _capture(robot, seconds)
+    for i in range(config.max_iterations):
+        m = _measure(robot, start, live, i, estimate_config, config, searched)
+        seconds.update(m.seconds)
+        t0 = time.perf_counter()
+        a = m.estimate.alignment
+        X_next = np.eye(4)
+        X_next[:3, :3] = a.R @ m.X_WE[:3, :3]
+        X_next[:3, 3] = m.X_WE[:3, 3] + a.t
+        err = m.pairs.world_error_mm if m.pairs is not None else float(1000 * a.rms)
+        seconds["error"] = time.perf_counter() - t0
+        # the error is checked after the move (line 10)
+        step, unreachable = _stepped(robot, m.X_WE, X_next, config, seconds)
+        iterations.append(_iteration(i, m, err, step, seconds))
+        if err < config.threshold_mm:
+            converged, reason = True, (f"world-frame keypoint error {err:.0f} mm < "
+                                       f"{config.threshold_mm:.0f} mm after the move")
+            break
+        if unreachable:
+            reason = f"stopped at iteration {i}: the step was refused ({unreachable})"
+            break
+        if i == config.max_iterations - 1:
+            break
+        seconds = OrderedDict()
+        live = _capture(robot, seconds)
+    return _finish(robot, start, config, iterations, converged, reason, searched)
+
+
+@dataclass(frozen=True)
+class ClosedStep:
+    """What the closed loop makes of one capture (the module docstring's ``"closed"``).
+
+    Attributes
+    ----------
+    error_mm : float
+        The camera-frame view error (:func:`view_error_mm`), or the keypoint error without the
+        demonstration's points, millimetres.
+    X_target : ndarray of shape (4, 4)
+        Where the end effector should stand, ``X_motion X_WE_demo``.
+    X_next : ndarray of shape (4, 4)
+        The pose one clipped step towards it (:func:`clipped_step`).
+    clipped : bool
+        The step was cut short by ``max_step_m`` / ``max_step_deg``.
+    done : bool
+        The view error is under the threshold and the estimate asks for less than
+        ``settled_m``, or both are small enough (``still_m``, ``still_deg``, ``still_factor``).
+    """
+
+    error_mm: float
+    X_target: np.ndarray
+    X_next: np.ndarray
+    clipped: bool
+    done: bool
+
+
+def _closed_step(m: Measured, start: AlignStart, config: AlignConfig) -> ClosedStep:
+    est, X_here = m.estimate, m.X_WE
+    p = _demo_points(est, start.features, m.pairs, config.error_points)
+    err = (view_error_mm(p, start.obs_demo.X_WC, m.live, foreground=est.foreground)
+           if p is not None else m.keypoint_error_mm)
+    X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
+    X_target = X_motion @ start.X_WE_demo
+    X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
+    asked_m = float(np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]))
+    done = ((err < config.threshold_mm and asked_m < config.settled_m)
+            or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
+                and _angle_deg(X_here, X_target) < config.still_deg))
+    return ClosedStep(err, X_target, X_next, not np.allclose(X_next, X_target), done)
+
+
+def _converged_reason(err: float, config: AlignConfig) -> str:
+    if err < config.threshold_mm:
+        return f"camera-frame error {err:.2f} mm < {config.threshold_mm} mm"
+    return (f"camera-frame error {err:.2f} mm, the estimate asking for under "
+            f"{1000 * config.still_m:.0f} mm and {config.still_deg:g} deg")
+
+
+def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
+                estimate_config: EstimateConfig) -> AlignResult:
+    """The closed loop in the camera frame (the module docstring's ``"closed"``): steps towards
+    ``X_motion X_WE_demo`` until the view error is under the threshold (:class:`ClosedStep`),
+    the iterations run out or the error grows twice in a row after full steps; then back to the
+    best pose measured."""
     iterations, searched = [], []
     clipped = []  # whether the step after each iteration was cut short by max_step_m / _deg
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
     seconds = OrderedDict()
     live = _capture(robot, seconds)
     for i in range(config.max_iterations):
-        # the motion the arm has made so far: of equally good yaws, the estimate keeps to it
-        prior = np.asarray(live.X_WE, dtype=float) @ np.linalg.inv(X_WE_demo)
-        est = _estimate(obs_demo, live, estimate_config, features, prior)
-        if not _usable(est, config.loop):
-            if searched:
-                raise AlignmentFailed(f"lost the object at iteration {i}: {est.message}", searched)
-            live, est, extra = _search(robot, obs_demo, X_start, estimate_config, features, config,
-                                       est.message or "no keypoint alignment", searched)
-            seconds.update({f"search_{k}": v for k, v in extra.items()})
-        seconds.update(est.seconds)
-        X_here = np.asarray(live.X_WE, dtype=float)
-        pairs = _inlier_pairs(est, obs_demo, live)
-        kp_err = (float(1000 * np.linalg.norm(pairs[0] - pairs[1], axis=1).mean())
-                  if pairs is not None else float("nan"))
+        m = _measure(robot, start, live, i, estimate_config, config, searched)
+        seconds.update(m.seconds)
         t0 = time.perf_counter()
-        if config.loop == "thesis":
-            # Algorithm 2 lines 7-9: move by t, turn in place by R, error in the world frame.
-            a = est.alignment
-            X_next = np.eye(4)
-            X_next[:3, :3] = a.R @ X_here[:3, :3]
-            X_next[:3, 3] = X_here[:3, 3] + a.t
-            err = (float(1000 * np.linalg.norm(pairs[2] - pairs[3], axis=1).mean())
-                   if pairs is not None else float(1000 * a.rms))
-            done = None  # the error is checked after the move (line 10)
-        else:
-            p = _demo_points(est, features, pairs, config.error_points)
-            err = (view_error_mm(p, obs_demo.X_WC, live, foreground=est.foreground)
-                   if p is not None else kp_err)
-            X_motion = planar_motion(est.X_motion, p) if config.planar else est.X_motion
-            X_target = X_motion @ X_WE_demo
-            X_next = clipped_step(X_here, X_target, config.max_step_m, config.max_step_deg)
-            clipped.append(not np.allclose(X_next, X_target))
-            asked_m = float(np.linalg.norm(X_target[:3, 3] - X_here[:3, 3]))
-            done = ((err < config.threshold_mm and asked_m < config.settled_m)
-                    or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
-                        and _angle_deg(X_here, X_target) < config.still_deg))
+        s = _closed_step(m, start, config)
+        clipped.append(s.clipped)
         seconds["error"] = time.perf_counter() - t0
         last = i == config.max_iterations - 1
-        moving = not done and not (last and config.loop == "closed")
-        step = X_next @ np.linalg.inv(X_here) if moving else np.eye(4)
-        unreachable = ""
-        if moving:
-            X_next, unreachable = _move_or_halve(robot, X_here, X_next, config, seconds)
-            step = X_next @ np.linalg.inv(X_here) if not unreachable else np.eye(4)
-        iterations.append(Iteration(i, X_here, dict(est.counts), err, kp_err, step, est.decided,
-                                    dict(seconds), est, live))
-        if config.loop == "thesis" and err < config.threshold_mm:
-            converged, reason = True, (f"world-frame keypoint error {err:.0f} mm < "
-                                       f"{config.threshold_mm:.0f} mm after the move")
-            break
-        if done:
-            converged, reason = True, (
-                f"camera-frame error {err:.2f} mm < {config.threshold_mm} mm" if err < config.threshold_mm
-                else f"camera-frame error {err:.2f} mm, the estimate asking for under "
-                     f"{1000 * config.still_m:.0f} mm and {config.still_deg:g} deg")
+        step, unreachable = np.eye(4), ""
+        if not s.done and not last:  # no step after the last capture
+            step, unreachable = _stepped(robot, m.X_WE, s.X_next, config, seconds)
+        iterations.append(_iteration(i, m, s.error_mm, step, seconds))
+        if s.done:
+            converged, reason = True, _converged_reason(s.error_mm, config)
             break
         errs = [it.error_mm for it in iterations]
         if unreachable:
@@ -527,23 +720,18 @@ def align(robot: Robot, demo, config: AlignConfig = AlignConfig(),
             break
         # (an error that grows while the arm is still on its way, after a step cut short,
         # is no divergence: the mug's handle found on the other side asks for a half turn)
-        if (config.loop == "closed" and len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3]
-                and not any(clipped[-3:-1])):
+        if len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3] and not any(clipped[-3:-1]):
             best = iterations[int(np.argmin(errs))]
-            seconds = OrderedDict()
-            _move(robot, best.X_WE, config.move_steps, seconds)
+            _move(robot, best.X_WE, config.move_steps, OrderedDict())
             reason = (f"diverged: error grew twice in a row ({errs[-3]:.1f}, {errs[-2]:.1f}, "
                       f"{errs[-1]:.1f} mm); back to the best pose (iteration {best.index})")
             break
         if last:
-            if config.loop == "closed":
-                best = iterations[int(np.argmin(errs))]
-                if best.index != i:
-                    _move(robot, best.X_WE, config.move_steps, OrderedDict())
-                    reason += f"; back to the best pose (iteration {best.index})"
+            best = iterations[int(np.argmin(errs))]
+            if best.index != i:
+                _move(robot, best.X_WE, config.move_steps, OrderedDict())
+                reason += f"; back to the best pose (iteration {best.index})"
             break
         seconds = OrderedDict()
         live = _capture(robot, seconds)
-    X_final = np.asarray(robot.ee_pose(), dtype=float)
-    return AlignResult(config.loop, iterations, X_final @ np.linalg.inv(X_WE_demo), X_WE_demo,
-                       X_final, converged, reason, time.perf_counter() - t_start, searched)
+    return _finish(robot, start, config, iterations, converged, reason, searched)
