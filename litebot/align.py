@@ -595,6 +595,24 @@ def _finish(robot: Robot, start: AlignStart, config: AlignConfig, iterations: li
                        time.perf_counter() - start.t_start, searched)
 
 
+def _passes(robot: Robot, start: AlignStart, config: AlignConfig,
+            estimate_config: EstimateConfig, searched: list):
+    """The captures of a loop, each with its estimate: yields ``(i, measured, seconds)`` for
+    ``i`` up to ``config.max_iterations - 1``, ``seconds`` the iteration's wall times so far
+    (the loop adds its own), and captures the next image only when the loop asks for the next
+    pass (a loop that stops captures no more)."""
+    seconds = OrderedDict()
+    live = _capture(robot, seconds)
+    for i in range(config.max_iterations):
+        m = _measure(robot, start, live, i, estimate_config, config, searched)
+        seconds.update(m.seconds)
+        yield i, m, seconds
+        if i == config.max_iterations - 1:
+            return
+        seconds = OrderedDict()
+        live = _capture(robot, seconds)
+
+
 def _stepped(robot: Robot, X_here: np.ndarray, X_next: np.ndarray, config: AlignConfig,
              seconds: dict) -> tuple:
     """Move towards ``X_next`` (:func:`_move_or_halve`): ``(step, why)``, the step taken
@@ -610,12 +628,9 @@ def thesis_loop(robot: Robot, start: AlignStart, config: AlignConfig,
     7-9), then stops once the world-frame keypoint error is below the threshold (line 10)."""
     iterations, searched = [], []
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
-    seconds = OrderedDict()
-    live = _capture(robot, seconds)
-    for i in range(config.max_iterations):
-        m = _measure(robot, start, live, i, estimate_config, config, searched)
-        seconds.update(m.seconds)
+    for i, m, seconds in _passes(robot, start, config, estimate_config, searched):
         t0 = time.perf_counter()
+        # Algorithm 2 lines 7-9: move by t, turn in place by R, error in the world frame
         a = m.estimate.alignment
         X_next = np.eye(4)
         X_next[:3, :3] = a.R @ m.X_WE[:3, :3]
@@ -632,10 +647,6 @@ def thesis_loop(robot: Robot, start: AlignStart, config: AlignConfig,
         if unreachable:
             reason = f"stopped at iteration {i}: the step was refused ({unreachable})"
             break
-        if i == config.max_iterations - 1:
-            break
-        seconds = OrderedDict()
-        live = _capture(robot, seconds)
     return _finish(robot, start, config, iterations, converged, reason, searched)
 
 
@@ -697,11 +708,7 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
     iterations, searched = [], []
     clipped = []  # whether the step after each iteration was cut short by max_step_m / _deg
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
-    seconds = OrderedDict()
-    live = _capture(robot, seconds)
-    for i in range(config.max_iterations):
-        m = _measure(robot, start, live, i, estimate_config, config, searched)
-        seconds.update(m.seconds)
+    for i, m, seconds in _passes(robot, start, config, estimate_config, searched):
         t0 = time.perf_counter()
         s = _closed_step(m, start, config)
         clipped.append(s.clipped)
@@ -731,7 +738,4 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
             if best.index != i:
                 _move(robot, best.X_WE, config.move_steps, OrderedDict())
                 reason += f"; back to the best pose (iteration {best.index})"
-            break
-        seconds = OrderedDict()
-        live = _capture(robot, seconds)
     return _finish(robot, start, config, iterations, converged, reason, searched)
