@@ -370,6 +370,17 @@ def _move(robot: Robot, X: np.ndarray, steps, seconds: dict) -> None:
     seconds["move"] = time.perf_counter() - t0
 
 
+def _back_to(robot: Robot, best: "Iteration", config: "AlignConfig") -> str:
+    """Move back to ``best``'s pose; the words for the loop's reason, which say so when the
+    robot refused the move (the arm then stays where it is, and the loop still ends)."""
+    try:
+        _move(robot, best.X_WE, config.move_steps, OrderedDict())
+    except MoveRefused as e:
+        return (f"; the move back to the best pose (iteration {best.index}) was refused "
+                f"({type(e).__name__}: {e}), so the arm stays at the last one")
+    return f"; back to the best pose (iteration {best.index})"
+
+
 def _align_move(robot: Robot, X_here: np.ndarray, X: np.ndarray, config: "AlignConfig",
                 seconds: dict) -> None:
     """One alignment move with few waypoints, checked: if the arm stops farther than
@@ -729,13 +740,11 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
         # is no divergence: the mug's handle found on the other side asks for a half turn)
         if len(errs) >= 3 and errs[-1] > errs[-2] > errs[-3] and not any(clipped[-3:-1]):
             best = iterations[int(np.argmin(errs))]
-            _move(robot, best.X_WE, config.move_steps, OrderedDict())
             reason = (f"diverged: error grew twice in a row ({errs[-3]:.1f}, {errs[-2]:.1f}, "
-                      f"{errs[-1]:.1f} mm); back to the best pose (iteration {best.index})")
+                      f"{errs[-1]:.1f} mm)" + _back_to(robot, best, config))
             break
         if last:
             best = iterations[int(np.argmin(errs))]
             if best.index != i:
-                _move(robot, best.X_WE, config.move_steps, OrderedDict())
-                reason += f"; back to the best pose (iteration {best.index})"
+                reason += _back_to(robot, best, config)
     return _finish(robot, start, config, iterations, converged, reason, searched)

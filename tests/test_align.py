@@ -336,6 +336,27 @@ def test_the_iteration_cap_ends_at_the_best_pose_measured(monkeypatch):
     assert [X[0, 3] for X in arm.moves] == pytest.approx([0.01, 0.02])
 
 
+def test_a_refused_move_back_to_the_best_pose_ends_the_loop_where_it_is(monkeypatch):
+    """A real arm's driver may refuse the move back (MoveRefused): the loop says so and ends,
+    instead of the error escaping align."""
+
+    class Jams(_Robot):
+        def move_to(self, X_WE, steps=None):
+            from litebot.robot import MoveRefused
+            if len(self.moves) == 2:  # the two steps went; the way back does not
+                raise MoveRefused("a joint is at its limit")
+            super().move_to(X_WE, steps)
+
+    demo, features = _script(monkeypatch, _ahead(0.01), [5.0, 3.0, 4.0])
+    arm = Jams()
+    result = align(arm, demo, AlignConfig(max_iterations=3), EstimateConfig(), features)
+    assert not result.converged
+    assert result.reason == ("3 iterations without reaching the threshold; the move back to the best "
+                             "pose (iteration 1) was refused (MoveRefused: a joint is at its limit), "
+                             "so the arm stays at the last one")
+    assert result.X_WE_final[0, 3] == pytest.approx(0.02)
+
+
 def test_the_object_lost_after_the_search_found_it_fails_naming_the_iteration(monkeypatch):
     """Nothing at the first capture: the search returns to the start pose and finds the object
     there; lost again on the next capture, the loop does not search again but raises."""
