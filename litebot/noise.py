@@ -29,7 +29,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from litebot.rotations import random_unit_vector
+from litebot.rotations import matrix_angle_between, random_unit_vector
 
 #: Coordinate noise levels of Figure 4.1, metres, and the bin width (4.1.1: "within a range of
 #: 0.001 meters").
@@ -128,10 +128,8 @@ def kabsch_batch(P: np.ndarray, Q: np.ndarray, weights: Optional[np.ndarray] = N
 
 def rotation_errors_deg(R_est: np.ndarray, R_true: np.ndarray) -> np.ndarray:
     """Geodesic angles of (B, 3, 3) estimates against one (3, 3) or (B, 3, 3) truth, degrees: the
-    batched :func:`litebot.metrics.rotation_error` (``arccos((trace(R_est^T R_true) - 1) / 2)``)."""
-    R_true = np.broadcast_to(R_true, np.shape(R_est))
-    trace = np.einsum("bij,bij->b", R_est, R_true)  # trace(A^T B) = sum of A * B
-    return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
+    batched :func:`litebot.metrics.rotation_error`, both :func:`~litebot.rotations.matrix_angle_between`."""
+    return np.degrees(matrix_angle_between(R_est, np.broadcast_to(R_true, np.shape(R_est))))
 
 
 # -- one curve -----------------------------------------------------------------------------------
