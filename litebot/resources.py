@@ -51,7 +51,7 @@ def rss_mib() -> float:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
     except OSError:
-        return peakrss_mib()
+        return peak_rss_mib()
 
 
 class RssSampler:
