@@ -51,7 +51,6 @@ import numpy as np
 from .camera import transform_points
 from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
 from .foreground import Foreground
-from .lifting import lift_matches
 from .robot import MoveRefused, Observation, Robot, check_reach
 from .rotations import (matrix_angle_between, matrix_to_quat, planar_motion, pose_to_matrix,
                         quat_slerp)
@@ -321,15 +320,11 @@ class InlierPairs:
         return float(1000 * np.linalg.norm(self.p_live_W - self.p_demo_W, axis=1).mean())
 
 
-def _inlier_pairs(est: MotionEstimate, obs_demo: Observation,
-                  obs_live: Observation) -> InlierPairs | None:
-    """The solve's inlier keypoints, lifted; None without three of them."""
-    if est.matches is None or est.alignment is None or not est.alignment:
+def _inlier_pairs(est: MotionEstimate) -> InlierPairs | None:
+    """The solve's inlier keypoints, lifted (by the estimate); None without three of them."""
+    if est.alignment is None or not est.alignment or est.lifted is None:
         return None
-    uv_l, uv_d = est.matches.kept()
-    lifted = lift_matches(uv_l, uv_d, obs_live.depth, obs_demo.depth, obs_live.K, obs_demo.K,
-                          obs_live.X_WC, obs_demo.X_WC, far=obs_live.far)
-    inl = est.alignment.inliers
+    lifted, inl = est.lifted, est.alignment.inliers
     if len(inl) != len(lifted) or inl.sum() < 3:
         return None
     return InlierPairs(lifted.p_live_C[inl], lifted.p_demo_C[inl], lifted.p_live_W[inl],
@@ -587,7 +582,7 @@ def _measure(robot: Robot, start: AlignStart, live: Observation, i: int,
                                    searched)
         seconds.update({f"search_{k}": v for k, v in extra.items()})
     seconds.update(est.seconds)
-    pairs = _inlier_pairs(est, start.obs_demo, live)
+    pairs = _inlier_pairs(est)
     kp_err = pairs.camera_error_mm if pairs is not None else float("nan")
     return Measured(live, est, np.asarray(live.X_WE, dtype=float), pairs, kp_err, seconds)
 
@@ -670,10 +665,9 @@ class ClosedStep:
     error_mm : float
         The camera-frame view error (:func:`view_error_mm`), or the keypoint error without the
         demonstration's points, millimetres.
-    X_target : ndarray of shape (4, 4)
-        Where the end effector should stand, ``X_motion X_WE_demo``.
     X_next : ndarray of shape (4, 4)
-        The pose one clipped step towards it (:func:`clipped_step`).
+        The pose one clipped step towards where the end effector should stand,
+        ``X_motion X_WE_demo`` (:func:`clipped_step`).
     clipped : bool
         The step was cut short by ``max_step_m`` / ``max_step_deg``.
     done : bool
@@ -682,7 +676,6 @@ class ClosedStep:
     """
 
     error_mm: float
-    X_target: np.ndarray
     X_next: np.ndarray
     clipped: bool
     done: bool
@@ -700,7 +693,7 @@ def _closed_step(m: Measured, start: AlignStart, config: AlignConfig) -> ClosedS
     done = ((err < config.threshold_mm and asked_m < config.settled_m)
             or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
                 and _angle_deg(X_here, X_target) < config.still_deg))
-    return ClosedStep(err, X_target, X_next, not np.allclose(X_next, X_target), done)
+    return ClosedStep(err, X_next, not np.allclose(X_next, X_target), done)
 
 
 def _converged_reason(err: float, config: AlignConfig) -> str:

@@ -400,6 +400,9 @@ class MotionEstimate:
     icp : ICPResult or None
         The chosen ICP fit.
     matches : Matches or None
+    lifted : Lifted or None
+        The kept matches lifted to 3-D (:func:`~litebot.lifting.lift_matches`), which the solve's
+        ``alignment.inliers`` index; None without matches.
     foreground : Foreground or None
         The live capture's depth foreground (None when the config needs none), for a caller
         that measures on the same object pixels (:func:`litebot.align.view_error_mm`).
@@ -419,6 +422,7 @@ class MotionEstimate:
     alignment: Alignment | None = None
     icp: ICPResult | None = None
     matches: Matches | None = None
+    lifted: Lifted | None = None
     foreground: Foreground | None = None
     message: str = ""
 
@@ -1498,7 +1502,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
     stages = [fg, keypoints, matched, solve]
     kw = dict(n_inliers=solve.n_inliers, inlier_share=solve.inlier_share, rms_keypoints=solve.rms,
-              alignment=solve.alignment, matches=matched.matches, foreground=fg.foreground)
+              alignment=solve.alignment, matches=matched.matches, lifted=solve.lifted,
+              foreground=fg.foreground)
     if not config.use_icp:
         if not solve.alignment:
             f_live = keypoints.features
