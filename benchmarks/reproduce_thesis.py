@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from litebot.evaluate import METHODS, format_value, run_label, run_sweep  # noqa: E402
+from litebot.viz.evaluate import write_success_png  # noqa: E402
 from litebot.report import resources_comparison  # noqa: E402
 
 #: How the thesis's setting is recorded (data/record_demos.py's options).
@@ -96,6 +97,8 @@ def main(argv=None) -> int:
         ("wood table, 512 px EGL (ours)",
          run_sweep(args.suite, out / "default", presets=["default"], demos=args.demos, **common)),
     ]
+    for (_, results), folder in zip(sweeps, ("thesis", "thesis-on-ours", "default")):
+        write_success_png(results, out / folder)  # Figure 4.6 of each, as litebot eval draws it
     thesis = json.loads((ROOT / "data" / "thesis_results.json").read_text())
     text = comparison(sweeps, thesis)
     (out / "comparison.md").write_text(text)
