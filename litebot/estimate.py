@@ -105,7 +105,12 @@ class EstimateConfig:
     inlier_distance_m : float
         RANSAC inlier distance, metres.
     ransac_iterations : int
-        Number of RANSAC triples.
+        Number of RANSAC triples at most.
+    ransac_confidence : float or None
+        RANSAC stops drawing once the chance that none of its triples was clean, at the best
+        inlier share so far, is below ``1 - ransac_confidence`` (adaptive RANSAC,
+        :func:`litebot.kabsch.ransac_kabsch`): 25 triples where four pairs in five agree,
+        instead of all 200. None draws them all.
     min_inliers : int
         Fewer keypoint inliers than this and the keypoints are not trusted with the yaw.
     min_inlier_share : float
@@ -119,6 +124,12 @@ class EstimateConfig:
     icp_iterations, icp_coarse_iterations : int
         Their iteration caps (5 coarse iterations rank the fan as well as 8 did on the five
         thesis objects, ICP alone, at 512 and 1024).
+    icp_tolerance_m : float
+        ICP stops once its trimmed RMS changes by less than this in an iteration, metres. At
+        10 um the fits of the five thesis objects end within a millimetre of those at 1 um
+        (``benchmarks/vision_stages.py``), in half the iterations: a sphere's or a
+        cylinder's fit slides about its axis of symmetry without changing the RMS, and at
+        1 um ran to the cap.
     icp_trim : float
         Share of closest pairs the final ICP fits (trimmed ICP: partial views, perspective).
     icp_fan_trim : float
@@ -239,6 +250,7 @@ class EstimateConfig:
     ransac: bool = True
     inlier_distance_m: float = 0.005
     ransac_iterations: int = 200
+    ransac_confidence: float | None = 0.999999
     min_inliers: int = 12
     min_inlier_share: float = 0.3
     use_icp: bool = True
@@ -247,6 +259,7 @@ class EstimateConfig:
     icp_coarse_points: int = 100
     icp_iterations: int = 15
     icp_coarse_iterations: int = 5
+    icp_tolerance_m: float = 1e-5
     icp_trim: float = 0.9
     icp_fan_trim: float = 1.0
     icp_fan_iterations: int = 3
@@ -708,7 +721,8 @@ def _match_seconds(matches: Matches) -> OrderedDict:
 def _solve(lifted, config) -> Alignment:
     if config.ransac:
         return ransac_kabsch(lifted.p_live_W, lifted.p_demo_W, config.inlier_distance_m,
-                             iterations=config.ransac_iterations, rng=config.seed)
+                             iterations=config.ransac_iterations, rng=config.seed,
+                             confidence=config.ransac_confidence)
     return modified_kabsch_umeyama(lifted.p_live_W, lifted.p_demo_W)
 
 
@@ -719,7 +733,8 @@ def _icp(src, dst, X_init, n_yaw, config, prior=None) -> ICPResult:
                coarse_points=config.icp_coarse_points,
                coarse_iterations=config.icp_coarse_iterations, max_points=config.icp_points,
                max_iterations=config.icp_fan_iterations if fan else config.icp_iterations,
-               rng=config.seed, prior=prior, prefer_m=config.prefer_prior_m)
+               tolerance=config.icp_tolerance_m, rng=config.seed, prior=prior,
+               prefer_m=config.prefer_prior_m)
 
 
 def _refine_covisible(res, src, dst, obs_live, obs_demo, config) -> ICPResult:

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -98,17 +97,14 @@ _FLANN_KDTREE_SINGLE = 4
 
 
 class _Target:
-    """The nearest-point queries of ``tree`` (a ``scipy.spatial.cKDTree``) with the same answers,
-    faster on query points far from the cloud: those of a fan of yaw hypotheses.
+    """Nearest-point queries on a fixed cloud: OpenCV's FLANN k-d tree in float32 (coordinates
+    about the cloud's centroid), distances recomputed in float64.
 
-    OpenCV's FLANN k-d tree finds the two nearest target points in float32 (coordinates about
-    the target's centroid). Its distances err by less than ``err`` (a millionth of the
-    coordinates' scale), so its nearest point is the true one whenever the second is more than
-    ``2 err`` farther; distances are then recomputed in float64 as cKDTree computes them. The few
-    points with a closer second (one or two in a thousand) are asked of ``tree``. The results
-    equal ``tree.query``'s, ties between equidistant points aside. Measured on the domino's fan
-    (1,200 points, most a few centimetres off a 600-point cloud): 0.75 ms a query against
-    scipy's 1.2 ms; on points already close to the cloud scipy is as fast, and is used there.
+    The float32 search finds the true nearest point except where a second one lies within its
+    rounding (under a millionth of the coordinates' scale, a micrometre on a tabletop object) of
+    the same distance, and then returns a point as near. Measured here on 300 query points
+    against 600 (a refinement's sizes): 73 us a query against ``scipy.spatial.cKDTree``'s 144 us,
+    and 50 us to build against 83 us; ICP's iterations are most of its time.
 
     Attributes
     ----------
@@ -116,26 +112,18 @@ class _Target:
         The target points, float64.
     """
 
-    def __init__(self, tree: cKDTree):
-        self.tree, self.data = tree, tree.data
+    def __init__(self, points: np.ndarray):
+        self.data = np.asarray(points, float)
         self.centre = self.data.mean(axis=0)
         self._p32 = np.ascontiguousarray(self.data - self.centre, np.float32)  # FLANN keeps a view
-        self._scale = float(np.abs(self._p32).max())
         self._index = cv2.flann_Index(self._p32, dict(algorithm=_FLANN_KDTREE_SINGLE))
 
     def query(self, p: np.ndarray):
         """(distances (M,), indices (M,)) of the nearest target point of each of ``p`` (M, 3)."""
-        q = p - self.centre
-        idx, d2 = self._index.knnSearch(q.astype(np.float32), 2, params=dict(checks=-1))
-        nn = idx[:, 0].astype(int)
-        dist = np.sqrt(((p - self.data.take(nn, axis=0)) ** 2).sum(axis=1))  # cKDTree's order
-        # float32 coordinates and sums err by under 1e-6 of the scale; 4e-6 leaves a margin
-        err = 4e-6 * max(self._scale, float(np.abs(q).max()))
-        f = np.sqrt(d2)
-        unsure = np.flatnonzero(f[:, 1] - f[:, 0] <= 2 * err)
-        if len(unsure):
-            dist[unsure], nn[unsure] = self.tree.query(p[unsure])
-        return dist, nn
+        q = np.asarray(p - self.centre, np.float32)
+        idx, _ = self._index.knnSearch(q, 1, params=dict(checks=-1))
+        nn = idx[:, 0].astype(np.intp)
+        return np.sqrt(((p - self.data.take(nn, axis=0)) ** 2).sum(axis=1)), nn
 
 
 def _iterate(tree, src, R, t, iterations, trim, tolerance):
@@ -257,7 +245,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     def subsample(p, n):
         return p if len(p) <= n else p[rng.choice(len(p), n, replace=False)]
 
-    tree = cKDTree(subsample(target, 2 * max_points))
+    tree = _Target(subsample(target, 2 * max_points))
     c_s = source.mean(axis=0)
     if X_init is None:
         X_init = np.eye(4)
@@ -266,7 +254,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     yaws = 2 * np.pi * np.arange(n_yaw) / n_yaw
     R0, t0 = _fan_start(X_init, c_s, yaws, axis)
 
-    R, t, coarse_rms, _, _ = _iterate(_Target(tree) if n_yaw > 1 else tree,
+    R, t, coarse_rms, _, _ = _iterate(tree,
                                       subsample(source, coarse_points), R0, t0,
                                       coarse_iterations, trim, tolerance)
     best = int(np.argmin(coarse_rms))
@@ -310,7 +298,7 @@ def yaw_fan(source: np.ndarray, target: np.ndarray, X_init: np.ndarray, n_yaw: i
     tgt = target if len(target) <= cap else target[rng.choice(len(target), cap, replace=False)]
     R0, t0 = _fan_start(np.asarray(X_init, float), source.mean(axis=0),
                         2 * np.pi * np.arange(n_yaw) / n_yaw, (0.0, 0.0, 1.0))
-    R, t, rms, _, _ = _iterate(_Target(cKDTree(tgt)), sub, R0, t0, iterations, trim, 1e-6)
+    R, t, rms, _, _ = _iterate(_Target(tgt), sub, R0, t0, iterations, trim, 1e-6)
     X = np.tile(np.eye(4), (n_yaw, 1, 1))
     X[:, :3, :3], X[:, :3, 3] = R, t
     return X, rms

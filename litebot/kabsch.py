@@ -276,7 +276,8 @@ def _batched_rotations(P3: np.ndarray, Q3: np.ndarray) -> tuple:
 def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005,
                   iterations: int = 200, rng=0, solver: str = "modified",
                   weights: np.ndarray | None = None, rank_tol: float = 1e-9,
-                  score_points: int = 500) -> Alignment:
+                  score_points: int = 500, confidence: float | None = None,
+                  chunk: int = 25) -> Alignment:
     """RANSAC over minimal 3-pair samples, then a refit on the inliers with ``solver``.
 
     Each of ``iterations`` random triples gives a rotation about its centroids (all at once, as a
@@ -294,8 +295,9 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     inlier_distance_m : float
         Inlier radius, metres.
     iterations : int
-        Number of random triples (bounded: no adaptive loop). When the valid pairs make no more
-        distinct triples than this (up to 11 pairs at 200), each triple is tried once instead.
+        Number of random triples at most (see ``confidence`` for stopping earlier). When the
+        valid pairs make no more distinct triples than this (up to 11 pairs at 200), each
+        triple is tried once instead.
     rng : int or numpy.random.Generator
         Seed or generator, for reproducible samples.
     solver : {"modified", "umeyama"}
@@ -305,6 +307,15 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
     score_points : int
         Hypotheses are ranked on a random subset of this many pairs; the winner's inliers are
         then counted on all pairs.
+    confidence : float, optional
+        Stop drawing early (adaptive RANSAC): the triples are scored ``chunk`` at a time, and
+        once the best so far holds a share ``s`` of the scored pairs, the loop ends when
+        ``(1 - s^3)^k <= 1 - confidence`` after ``k`` triples, the chance that none of them
+        was clean had ``s`` been the true inlier share. At ``s = 0.8`` and ``1 - 1e-6``, 25
+        triples do. None scores all ``iterations`` (the same triples, so the same answer
+        whenever the winner is among the first ones scored).
+    chunk : int
+        Triples scored at a time with ``confidence``.
 
     Returns
     -------
@@ -326,20 +337,13 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
         samples = idx[np.array(list(itertools.combinations(range(n), 3)))]
     else:
         samples = _distinct_triples(rng, idx, iterations)
-    R, p_bar, q_bar = _batched_rotations(P[samples], Q[samples])
     Pv, Qv = P[idx], Q[idx]
-    # Hypothesis k predicts p = R_k q + c_k with c_k = p_bar_k - R_k q_bar_k. Coordinate by
-    # coordinate, all hypotheses of a chunk are one (N, 3) x (3, k) product.
     # Hypotheses are ranked on at most `score_points` pairs (a random subset), which is plenty to
     # tell a clean triple from a contaminated one; the winner's inliers are then counted on all.
-    c = p_bar - np.einsum("kij,kj->ki", R, q_bar)
     sub = rng.choice(n, score_points, replace=False) if n > score_points else np.arange(n)
-    d2 = np.zeros((len(sub), len(samples)))
-    for axis in range(3):
-        e = Qv[sub] @ R[:, axis, :].T + (c[:, axis] - Pv[sub, axis:axis + 1])
-        d2 += e * e
-    k = int(np.argmax((d2 < inlier_distance_m ** 2).sum(axis=0)))
-    best = ((Qv @ R[k].T + c[k] - Pv) ** 2).sum(axis=1) < inlier_distance_m ** 2
+    R, c = _best_triple(Pv[sub], Qv[sub], P[samples], Q[samples], inlier_distance_m,
+                        confidence, chunk if confidence is not None else len(samples))
+    best = ((Qv @ R.T + c - Pv) ** 2).sum(axis=1) < inlier_distance_m ** 2
     best_count = int(best.sum())
     if best_count < 3:
         return _failure(f"RANSAC found only {best_count} inliers within {inlier_distance_m} m; "
@@ -359,6 +363,33 @@ def ransac_kabsch(P: np.ndarray, Q: np.ndarray, inlier_distance_m: float = 0.005
         mask = new
     return Alignment(fit.R, fit.t, fit.p_bar, fit.q_bar, fit.scale, fit.inliers, fit.rms,
                      fit.n, "", method)
+
+
+def _best_triple(Ps, Qs, P3, Q3, inlier_distance_m, confidence, chunk) -> tuple:
+    """The rotation and offset ``(R (3, 3), c (3,))`` of the triple (``P3``, ``Q3``, shape
+    (K, 3, 3)) whose ``p = R q + c`` holds the most of the pairs ``Ps``, ``Qs`` within
+    ``inlier_distance_m``, the first on ties; triples are scored ``chunk`` at a time, and with
+    a ``confidence`` no more are scored once enough have been (see :func:`ransac_kabsch`)."""
+    best_count, best = -1, None
+    for start in range(0, len(P3), chunk):
+        R, p_bar, q_bar = _batched_rotations(P3[start:start + chunk], Q3[start:start + chunk])
+        # Hypothesis k predicts p = R_k q + c_k with c_k = p_bar_k - R_k q_bar_k. Coordinate by
+        # coordinate, all hypotheses of a chunk are one (N, 3) x (3, k) product.
+        c = p_bar - np.einsum("kij,kj->ki", R, q_bar)
+        d2 = np.zeros((len(Ps), len(R)))
+        for axis in range(3):
+            e = Qs @ R[:, axis, :].T + (c[:, axis] - Ps[:, axis:axis + 1])
+            d2 += e * e
+        counts = (d2 < inlier_distance_m ** 2).sum(axis=0)
+        k = int(np.argmax(counts))
+        if counts[k] > best_count:
+            best_count, best = int(counts[k]), (R[k], c[k])
+        if confidence is not None:
+            clean = (best_count / len(Ps)) ** 3  # the chance that a triple is all inliers
+            done = start + len(R)
+            if clean >= 1.0 or (clean > 0.0 and done * np.log1p(-clean) <= np.log1p(-confidence)):
+                break
+    return best
 
 
 def _distinct_triples(rng, idx: np.ndarray, k: int) -> np.ndarray:

@@ -79,9 +79,10 @@ def test_axis_angle_matrix():
     assert np.allclose(R @ [1, 0, 0], [0, 1, 0])
 
 
-def test_fan_queries_find_the_same_neighbours_as_scipy(rng):
-    # the float32 FLANN search with its float64 check answers exactly as cKDTree, near and far,
-    # with duplicated target points (exact ties) among them
+def test_target_queries_find_the_nearest_point_within_float32_rounding(rng):
+    # the float32 FLANN search finds cKDTree's nearest distance, near and far, with duplicated
+    # target points (exact ties) among them; where it picks another point, that one is as near
+    # within float32 rounding, and the distance returned is its own, in float64
     from scipy.spatial import cKDTree
 
     from litebot.icp import _Target
@@ -90,12 +91,15 @@ def test_fan_queries_find_the_same_neighbours_as_scipy(rng):
         tgt = l_shape(rng, 600) * scale
         tgt[:20] = tgt[20:40]
         tree = cKDTree(tgt)
+        target = _Target(tgt)
         for spread in (0.001, 0.03, 0.3):
             p = tgt[rng.integers(0, 600, 1200)] + rng.normal(0, spread * scale, (1200, 3))
             d_ref, i_ref = tree.query(p)
-            d, i = _Target(tree).query(p)
-            np.testing.assert_array_equal(d, d_ref)
-            np.testing.assert_array_equal(tgt[i], tgt[i_ref])
+            d, i = target.query(p)
+            np.testing.assert_array_equal(d, np.linalg.norm(p - tgt[i], axis=1))
+            err = 4e-6 * np.abs(np.r_[tgt, p] - tgt.mean(axis=0)).max()
+            assert np.all(d >= d_ref) and np.all(d - d_ref <= err)
+            assert np.mean(np.all(tgt[i] == tgt[i_ref], axis=1)) > 0.99
 
 
 def test_a_prior_settles_a_symmetric_shape_on_the_nearest_yaw():

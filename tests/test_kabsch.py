@@ -170,3 +170,29 @@ def test_ransac_no_consensus(rng):
     P, Q = rng.normal(size=(30, 3)), rng.normal(size=(30, 3))
     a = ransac_kabsch(P, Q, inlier_distance_m=1e-6)
     assert not a and "inliers" in a.message
+
+
+@pytest.mark.parametrize("outlier_share", [0.2, 0.6])
+def test_adaptive_ransac_stops_early_and_finds_the_same_inliers(rng, outlier_share, monkeypatch):
+    import litebot.kabsch as kabsch
+
+    n = 120
+    Q = rng.uniform(-0.05, 0.05, (n, 3)) + [0.4, 0.0, 0.05]
+    R = Rotation.from_euler("zyx", [30, 5, -5], degrees=True).as_matrix()
+    P = (Q - Q.mean(0)) @ R.T + Q.mean(0) + [0.02, -0.03, 0.0] + rng.normal(0, 0.0005, (n, 3))
+    out = rng.choice(n, int(outlier_share * n), replace=False)
+    P[out] = rng.uniform(-0.1, 0.1, (len(out), 3)) + [0.4, 0.0, 0.05]
+    scored = []
+    real = kabsch._batched_rotations
+    monkeypatch.setattr(kabsch, "_batched_rotations",
+                        lambda P3, Q3: scored.append(len(P3)) or real(P3, Q3))
+    full = ransac_kabsch(P, Q, rng=3)
+    n_full, scored[:] = sum(scored), []
+    early = ransac_kabsch(P, Q, rng=3, confidence=0.999999)
+    assert n_full == 200
+    # (1 - 0.8^3)^25 < 1e-6: one chunk at 20 % outliers; at 60 % (0.4^3) all 200 are needed
+    assert sum(scored) == (25 if outlier_share == 0.2 else 200)
+    assert early and np.array_equal(early.inliers, full.inliers)
+    truth = np.ones(n, bool)
+    truth[out] = False
+    assert (early.inliers == truth).mean() > 0.97
