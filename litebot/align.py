@@ -48,10 +48,10 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from .camera import transform_points
+from .camera import points_window, project_points, transform_points
 from .estimate import DemoFeatures, EstimateConfig, MotionEstimate, estimate_motion, prepare_demo
 from .foreground import Foreground
-from .robot import MoveRefused, Observation, Robot, check_reach
+from .robot import MoveRefused, Observation, Robot, capture, check_reach, takes_window
 from .rotations import (matrix_angle_between, matrix_to_quat, planar_motion, pose_to_matrix,
                         quat_slerp)
 
@@ -113,6 +113,13 @@ class AlignConfig:
         threshold: on noisy depth (a real camera's, or ``litebot.sim.perturb``'s 2 mm) the
         nearest-point error has a floor near the threshold, and the loop would otherwise spend
         every iteration verifying a pose both measures agree on.
+    window_margin : float or None
+        After a step the closed loop captures only the rectangle where the object should
+        appear (the demonstration's object points moved by the estimate, seen from the pose the
+        step reached; :func:`next_window`), grown by this share of the image width (0.1: 51 px
+        at 512, some 3.5 cm at the start pose's distance). A rectangle costs a simulator less to
+        render; it is taken again whole when the estimate on it fails or puts the object across
+        its edge (``seconds["retake"]``). None takes every capture whole.
     """
 
     loop: str = "closed"
@@ -132,6 +139,7 @@ class AlignConfig:
     still_m: float = 0.002
     still_deg: float = 1.0
     still_factor: float = 3.0
+    window_margin: Optional[float] = 0.1
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -166,6 +174,9 @@ class Iteration:
     estimate : MotionEstimate
     live : Observation
         The capture (for match drawings).
+    window : tuple of 4 int or None
+        ``(row0, row1, col0, col1)`` when only that rectangle was captured
+        (:attr:`AlignConfig.window_margin`).
     """
 
     index: int
@@ -178,9 +189,11 @@ class Iteration:
     seconds: dict
     estimate: MotionEstimate = field(repr=False)
     live: Observation = field(repr=False)
+    window: Optional[tuple] = None
 
     def to_json(self) -> dict:
         return {"index": self.index, "X_WE": np.round(self.X_WE, 6).tolist(),
+                "window": None if self.window is None else [int(v) for v in self.window],
                 "counts": {k: int(v) for k, v in self.counts.items()},
                 "error_mm": _num(self.error_mm), "keypoint_error_mm": _num(self.keypoint_error_mm),
                 "step": np.round(self.step, 6).tolist(), "decided": self.decided,
@@ -352,11 +365,60 @@ def _pos(X) -> list:
     return np.round(np.asarray(X)[:3, 3], 3).tolist()
 
 
-def _capture(robot: Robot, seconds: dict) -> Observation:
+def _capture(robot: Robot, seconds: dict, window: Optional[tuple] = None,
+             key: str = "capture") -> Observation:
     t0 = time.perf_counter()
-    obs = robot.capture()
-    seconds["capture"] = time.perf_counter() - t0
+    obs = capture(robot, window)
+    seconds[key] = time.perf_counter() - t0
     return obs
+
+
+def next_window(p_W_demo: np.ndarray, X_motion: np.ndarray, live: Observation,
+                X_WE_next: np.ndarray, margin: Optional[float]) -> Optional[tuple]:
+    """Where the object should appear in the capture after a step: the rectangle around the
+    demonstration's object points ``p_W_demo`` moved by the estimate ``X_motion``, projected
+    from the camera pose the step reaches (the camera rides on the hand:
+    ``X_WC_next = X_WE_next X_WE^-1 X_WC`` of ``live``), grown by ``margin`` times the image
+    width (:func:`litebot.camera.points_window`).
+
+    Returns
+    -------
+    tuple of 4 int or None
+        ``(row0, row1, col0, col1)``; None (take the whole image) without a ``margin``, when a
+        point falls behind the camera or the rectangle would cover most of the image.
+    """
+    if margin is None or p_W_demo is None or len(p_W_demo) == 0:
+        return None
+    X_WC_next = (np.asarray(X_WE_next, float) @ np.linalg.inv(np.asarray(live.X_WE, float))
+                 @ np.asarray(live.X_WC, float))
+    uv, z = project_points(transform_points(X_motion, p_W_demo), live.K, X_WC_next)
+    if np.any(z <= 0):
+        return None
+    h, w = live.depth.shape
+    return points_window(uv, (h, w), int(round(margin * w)))
+
+
+def _window_taken(obs) -> Optional[tuple]:
+    """The rectangle a capture was asked for (:attr:`Observation.window`), None when it was
+    taken whole (or is not an :class:`Observation` at all: a test's stand-in)."""
+    return getattr(obs, "meta", {}).get("window")
+
+
+def _cut_by_window(est: MotionEstimate, p_W_demo: Optional[np.ndarray], live: Observation,
+                   border_px: int = 4) -> bool:
+    """Whether a windowed capture may have cut the object off: the estimate puts some of its
+    points (``p_W_demo`` moved by it) inside the image but outside the window, or within
+    ``border_px`` of one of the window's edges that is not the image's."""
+    if _window_taken(live) is None or p_W_demo is None:
+        return False
+    uv, z = project_points(transform_points(est.X_motion, p_W_demo), live.K, live.X_WC)
+    h, w = live.depth.shape
+    r0, r1, c0, c1 = live.window
+    in_image = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    lo_c, hi_c = (c0 + border_px if c0 > 0 else 0), (c1 - border_px if c1 < w else w)
+    lo_r, hi_r = (r0 + border_px if r0 > 0 else 0), (r1 - border_px if r1 < h else h)
+    inside = (uv[:, 0] >= lo_c) & (uv[:, 0] < hi_c) & (uv[:, 1] >= lo_r) & (uv[:, 1] < hi_r)
+    return bool(np.any(in_image & ~inside))
 
 
 def _move(robot: Robot, X: np.ndarray, steps, seconds: dict) -> None:
@@ -574,6 +636,14 @@ def _measure(robot: Robot, start: AlignStart, live: Observation, i: int,
     prior = np.asarray(live.X_WE, dtype=float) @ np.linalg.inv(start.X_WE_demo)
     est = _estimate(start.obs_demo, live, estimate_config, start.features, prior)
     seconds = OrderedDict()
+    if _window_taken(live) is not None and (
+            not _usable(est, config.loop)
+            or _cut_by_window(est, _demo_points(est, start.features, _inlier_pairs(est),
+                                                config.error_points), live)):
+        # the rectangle missed the object, or cut it: take the whole image and estimate again
+        seconds["windowed"] = est.seconds.get("total", 0.0)
+        live = _capture(robot, seconds, key="retake")
+        est = _estimate(start.obs_demo, live, estimate_config, start.features, prior)
     if not _usable(est, config.loop):
         if searched:
             raise AlignmentFailed(f"lost the object at iteration {i}: {est.message}", searched)
@@ -590,7 +660,7 @@ def _measure(robot: Robot, start: AlignStart, live: Observation, i: int,
 def _iteration(i: int, m: Measured, error_mm: float, step: np.ndarray, seconds: dict) -> Iteration:
     est = m.estimate
     return Iteration(i, m.X_WE, dict(est.counts), error_mm, m.keypoint_error_mm, step, est.decided,
-                     dict(seconds), est, m.live)
+                     dict(seconds), est, m.live, _window_taken(m.live))
 
 
 def _finish(robot: Robot, start: AlignStart, config: AlignConfig, iterations: list,
@@ -602,11 +672,13 @@ def _finish(robot: Robot, start: AlignStart, config: AlignConfig, iterations: li
 
 
 def _passes(robot: Robot, start: AlignStart, config: AlignConfig,
-            estimate_config: EstimateConfig, searched: list):
+            estimate_config: EstimateConfig, searched: list, ask: Optional[dict] = None):
     """The captures of a loop, each with its estimate: yields ``(i, measured, seconds)`` for
     ``i`` up to ``config.max_iterations - 1``, ``seconds`` the iteration's wall times so far
     (the loop adds its own), and captures the next image only when the loop asks for the next
-    pass (a loop that stops captures no more)."""
+    pass (a loop that stops captures no more); of the rectangle ``ask["window"]`` when the loop
+    left one there (:func:`next_window`)."""
+    ask = {} if ask is None else ask
     seconds = OrderedDict()
     live = _capture(robot, seconds)
     for i in range(config.max_iterations):
@@ -616,7 +688,7 @@ def _passes(robot: Robot, start: AlignStart, config: AlignConfig,
         if i == config.max_iterations - 1:
             return
         seconds = OrderedDict()
-        live = _capture(robot, seconds)
+        live = _capture(robot, seconds, ask.pop("window", None))
 
 
 def _stepped(robot: Robot, X_here: np.ndarray, X_next: np.ndarray, config: AlignConfig,
@@ -673,12 +745,15 @@ class ClosedStep:
     done : bool
         The view error is under the threshold and the estimate asks for less than
         ``settled_m``, or both are small enough (``still_m``, ``still_deg``, ``still_factor``).
+    p_W_demo : ndarray of shape (N, 3) or None
+        The demonstration's object points the error was measured on, world frame, metres.
     """
 
     error_mm: float
     X_next: np.ndarray
     clipped: bool
     done: bool
+    p_W_demo: Optional[np.ndarray] = None
 
 
 def _closed_step(m: Measured, start: AlignStart, config: AlignConfig) -> ClosedStep:
@@ -693,7 +768,7 @@ def _closed_step(m: Measured, start: AlignStart, config: AlignConfig) -> ClosedS
     done = ((err < config.threshold_mm and asked_m < config.settled_m)
             or (err < config.still_factor * config.threshold_mm and asked_m < config.still_m
                 and _angle_deg(X_here, X_target) < config.still_deg))
-    return ClosedStep(err, X_next, not np.allclose(X_next, X_target), done)
+    return ClosedStep(err, X_next, not np.allclose(X_next, X_target), done, p)
 
 
 def _converged_reason(err: float, config: AlignConfig) -> str:
@@ -709,10 +784,11 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
     ``X_motion X_WE_demo`` until the view error is under the threshold (:class:`ClosedStep`),
     the iterations run out or the error grows twice in a row after full steps; then back to the
     best pose measured."""
-    iterations, searched = [], []
+    iterations, searched, ask = [], [], {}
+    windows = config.window_margin is not None and takes_window(robot)
     clipped = []  # whether the step after each iteration was cut short by max_step_m / _deg
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
-    for i, m, seconds in _passes(robot, start, config, estimate_config, searched):
+    for i, m, seconds in _passes(robot, start, config, estimate_config, searched, ask):
         t0 = time.perf_counter()
         s = _closed_step(m, start, config)
         clipped.append(s.clipped)
@@ -721,6 +797,9 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
         step, unreachable = np.eye(4), ""
         if not s.done and not last:  # no step after the last capture
             step, unreachable = _stepped(robot, m.X_WE, s.X_next, config, seconds)
+            if windows:
+                ask["window"] = next_window(s.p_W_demo, m.estimate.X_motion, m.live,
+                                            step @ m.X_WE, config.window_margin)
         iterations.append(_iteration(i, m, s.error_mm, step, seconds))
         if s.done:
             converged, reason = True, _converged_reason(s.error_mm, config)

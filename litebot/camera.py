@@ -122,6 +122,64 @@ def projection_matrix(width: int, height: int, fov_deg: float, near: float, far:
     ])
 
 
+def window_projection(P: np.ndarray, width: int, height: int, window) -> np.ndarray:
+    """The projection matrix that renders only ``window`` of a ``width`` x ``height`` image of
+    projection ``P``, at the same pixel size: an off-axis frustum whose image is the crop
+    ``[row0:row1, col0:col1]`` of the full one (pixel rows counted from the top).
+
+    Parameters
+    ----------
+    P : ndarray of shape (4, 4)
+        The full image's OpenGL projection (:func:`projection_matrix`).
+    width, height : int
+        The full image's size, pixels.
+    window : tuple of 4 int
+        ``(row0, row1, col0, col1)``, half-open, within the image.
+
+    Returns
+    -------
+    ndarray of shape (4, 4)
+        Render it at ``(col1 - col0) x (row1 - row0)`` pixels.
+    """
+    r0, r1, c0, c1 = (int(v) for v in window)
+    if not (0 <= r0 < r1 <= height and 0 <= c0 < c1 <= width):
+        raise CameraConfigError(f"window {window} is not a rectangle of a {width}x{height} image; "
+                                "give (row0, row1, col0, col1) with 0 <= row0 < row1 <= height")
+    P = np.asarray(P, float)
+    out = P.copy()
+    # normalised x' = x W / w + (W - 2 c0) / w - 1 maps columns c0 and c1 to -1 and +1; rows run
+    # down while y runs up, so y' = y H / h + 1 - (H - 2 r0) / h maps rows r0 and r1 to +1 and -1
+    # (in clip coordinates the offsets multiply w, P's last row)
+    out[0] = width / (c1 - c0) * P[0] + ((width - 2 * c0) / (c1 - c0) - 1.0) * P[3]
+    out[1] = height / (r1 - r0) * P[1] + (1.0 - (height - 2 * r0) / (r1 - r0)) * P[3]
+    return out
+
+
+def points_window(uv: np.ndarray, shape, margin_px: int, max_share: float = 0.6):
+    """The rectangle around image points ``uv`` grown by ``margin_px``, within an image of
+    ``shape`` (H, W): ``(row0, row1, col0, col1)``, or None when no point falls in the image or
+    the rectangle would cover more than ``max_share`` of it (the whole image then costs little
+    more).
+
+    Parameters
+    ----------
+    uv : ndarray of shape (N, 2)
+        Pixel coordinates (u right, v down), continuous, centres at +0.5.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    if not inside.any():
+        return None
+    lo = np.floor(uv.min(axis=0)).astype(int) - margin_px
+    hi = np.ceil(uv.max(axis=0)).astype(int) + margin_px
+    c0, r0 = max(0, lo[0]), max(0, lo[1])
+    c1, r1 = min(w, hi[0]), min(h, hi[1])
+    if c1 <= c0 or r1 <= r0 or (r1 - r0) * (c1 - c0) > max_share * h * w:
+        return None
+    return (int(r0), int(r1), int(c0), int(c1))
+
+
 def gl_to_matrix(values) -> np.ndarray:
     """PyBullet's 16 column-major floats to a (4, 4) matrix."""
     values = np.asarray(values, dtype=float)

@@ -628,10 +628,14 @@ COLOUR_WEIGHT = 3.0
 
 
 def _visible(p_W: np.ndarray, obs, border: int) -> np.ndarray:
+    """Which points ``p_W`` project in front of the camera into the pixels the capture took
+    (:attr:`~litebot.robot.Observation.window`, the whole image by default), ``border`` pixels
+    in from its edges."""
     uv, z = project_points(p_W, obs.K, obs.X_WC)
     h, w = obs.depth.shape
-    return ((z > 0) & (uv[:, 0] >= border) & (uv[:, 0] < w - border)
-            & (uv[:, 1] >= border) & (uv[:, 1] < h - border))
+    r0, r1, c0, c1 = getattr(obs, "window", None) or (0, h, 0, w)
+    return ((z > 0) & (uv[:, 0] >= c0 + border) & (uv[:, 0] < c1 - border)
+            & (uv[:, 1] >= r0 + border) & (uv[:, 1] < r1 - border))
 
 
 def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFeatures:
@@ -827,7 +831,9 @@ def _seen_through(p_W: np.ndarray, obs, tol: float, kernel: int = 5) -> tuple:
     box = obs.depth[r0:min(h, rows.max() + 1 + r), c0:min(w, cols.max() + 1 + r)]
     nearest = cv2.erode(box, np.ones((kernel, kernel), np.uint8))
     seen = nearest[rows - r0, cols - c0]
-    return int(np.count_nonzero(seen > z[ok] + tol)), int(ok.sum())
+    # a pixel without a measurement (depth 0: outside a capture's window) is no view at all
+    known = box[rows - r0, cols - c0] > 0
+    return int(np.count_nonzero((seen > z[ok] + tol) & known)), int(np.count_nonzero(known))
 
 
 def free_space_share(X: np.ndarray, src: np.ndarray, dst: np.ndarray, obs_live, obs_demo,

@@ -7,6 +7,7 @@ the simulator's side of this line: nothing here can read it.
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, field
 from typing import Optional, Protocol, runtime_checkable
 
@@ -38,6 +39,9 @@ class Observation:
         Which renderer made the image (``"egl"``, ``"tiny"``, or a real camera's name).
     near, far : float
         Clipping planes in metres.
+    meta : dict
+        What else the camera said: ``"render_seconds"``, and ``"window"`` when only part of the
+        image was taken (:attr:`window`).
     """
 
     rgb: np.ndarray
@@ -58,12 +62,28 @@ class Observation:
         """Image size as (width, height) in pixels."""
         return (self.rgb.shape[1], self.rgb.shape[0])
 
+    @property
+    def window(self) -> tuple:
+        """``(row0, row1, col0, col1)``, the half-open rectangle of pixels the camera took: the
+        whole image unless the capture was asked for a window (:func:`capture`). Outside it the
+        image holds no measurement: rgb 0, depth 0 (which :func:`litebot.camera.valid_depth`
+        rejects), segmentation -1."""
+        window = self.meta.get("window")
+        if window is None:
+            return (0, self.rgb.shape[0], 0, self.rgb.shape[1])
+        return tuple(int(v) for v in window)
+
 
 @runtime_checkable
 class Robot(Protocol):
     """What LiteBot needs of an arm with a wrist RGB-D camera.
 
     Poses are 4x4 homogeneous matrices in the robot's world frame, metres.
+
+    Its ``capture`` may take a ``window=(row0, row1, col0, col1)`` keyword: take only those
+    pixels, the rest of the image left empty (:attr:`Observation.window`). A simulator renders
+    fewer pixels, so a window is cheaper; the pipeline asks through :func:`capture`, which calls
+    a robot without the keyword for the whole image.
 
     A robot may also answer ``check_reach(X_WE, q_start=None) -> Reach`` (is the pose reachable,
     asked without moving; ``litebot.sim.World`` does). It is optional, so not a member here (a
@@ -140,6 +160,29 @@ class Reach:
 
 #: What :func:`check_reach` answers for a robot without a reachability query.
 UNKNOWN_REACH = Reach(True, float("nan"), float("nan"), None, known=False)
+
+
+def capture(robot, window: Optional[tuple] = None) -> Observation:
+    """``robot.capture(window=window)``, or the whole image when there is no ``window`` or the
+    robot's ``capture`` takes none (a window only saves time: the whole image holds it).
+
+    Parameters
+    ----------
+    robot : Robot
+    window : tuple of 4 int, optional
+        ``(row0, row1, col0, col1)``, a half-open rectangle of pixels of the full image.
+    """
+    if window is None or not takes_window(robot):
+        return robot.capture()
+    return robot.capture(window=tuple(int(v) for v in window))
+
+
+def takes_window(robot) -> bool:
+    """Whether ``robot.capture`` takes a ``window`` keyword (:func:`capture`)."""
+    try:
+        return "window" in inspect.signature(robot.capture).parameters
+    except (TypeError, ValueError):  # a builtin or a C extension's method: no window
+        return False
 
 
 def check_reach(robot, X_WE: np.ndarray, q_start=None) -> Reach:

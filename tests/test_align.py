@@ -158,13 +158,16 @@ def test_a_small_view_error_does_not_stop_the_loop_while_the_estimate_says_move(
 
 def test_a_symmetric_lego_keeps_one_yaw_through_the_loop():
     """A lego moved 5 cm and turned -62 deg (a scene of our own): its studs fit every 90
-    degrees, and without a prior the estimate's yaw flipped between them capture by capture, so
-    the arm never settled (eight iterations); preferring the yaw the arm has already made (among
-    the ICP fan's equal fits, and the symmetric twin nearer it, ``twin_deg``), the loop
-    converges in two or three and the lego is picked up."""
+    degrees, and without a prior the estimate's yaw flips between them capture by capture: the
+    arm, already aligned (view error 0.0 mm), is asked to turn by some 45 degrees and back
+    (once it never settled in eight iterations; since ICP's 10 um tolerance it settles in four).
+    Preferring the yaw the arm has already made (among the ICP fan's equal fits, and the
+    symmetric twin nearer it, ``twin_deg``), the loop turns once and converges in two or three,
+    and the lego is picked up."""
     from dataclasses import replace
 
     from litebot import LiteBot, load_corpus, preset
+    from litebot.rotations import matrix_angle_between
 
     corpus = load_corpus("data/demos")
     runs = {}
@@ -175,10 +178,12 @@ def test_a_symmetric_lego_keeps_one_yaw_through_the_loop():
                                                  twin_deg=twin))
         with _world("lego", (0.593, -0.04), -1.09) as world:
             result = LiteBot(corpus, config).run(world, demo="lego")
+            later_turns = [np.degrees(matrix_angle_between(it.step[:3, :3], np.eye(3)))
+                           for it in result.align.iterations[1:]]
             runs[label] = (result.align.converged, len(result.align.iterations),
-                           bool(world.check("lego")))
-    assert not runs["off"][0] and runs["off"][1] == AlignConfig().max_iterations, runs
-    assert runs["on"][0] and runs["on"][1] <= 3 and runs["on"][2], runs
+                           bool(world.check("lego")), max(later_turns, default=0.0))
+    assert runs["off"][3] > 30.0 and runs["off"][1] > runs["on"][1], runs
+    assert runs["on"][0] and runs["on"][1] <= 3 and runs["on"][2] and runs["on"][3] < 5.0, runs
 
 
 def test_noisy_depth_stops_the_loop_where_estimate_and_view_agree(monkeypatch):

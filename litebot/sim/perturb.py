@@ -99,7 +99,7 @@ def add_noise(obs: Observation, rgb_sigma: float, depth_sigma: float,
     if rgb_sigma:
         rgb = np.clip(rgb + rng.normal(0.0, rgb_sigma, rgb.shape), 0, 255).astype(np.uint8)
     if depth_sigma:
-        seen = depth < obs.far * 0.999
+        seen = (depth > 0) & (depth < obs.far * 0.999)  # (0: outside a capture's window)
         depth = depth.copy()
         depth[seen] += rng.normal(0.0, depth_sigma, int(seen.sum())).astype(depth.dtype)
     return replace(obs, rgb=rgb, depth=depth)
@@ -126,9 +126,10 @@ class PerturbedRobot:
         self._rng = perturbation.rng(trial_id)
         self.X_CC = mount_offset(perturbation.mount_mm, perturbation.mount_deg, self._rng)
 
-    def capture(self) -> Observation:
+    def capture(self, window: Optional[tuple] = None) -> Observation:
         nominal = self.world.camera_pose()
-        obs = self.world.render(nominal @ self.X_CC, self.world.camera, X_WE=self.world.ee_pose())
+        obs = self.world.render(nominal @ self.X_CC, self.world.camera, X_WE=self.world.ee_pose(),
+                                window=window)
         from ..camera import view_matrix_from_pose
         obs = replace(obs, X_WC=nominal, view=view_matrix_from_pose(nominal))
         return add_noise(obs, self.perturbation.rgb_noise, self.perturbation.depth_noise, self._rng)

@@ -300,9 +300,10 @@ class WorldProcess(Closeable):
             self._proc = None
 
     # -- the robot protocol ------------------------------------------------------------------
-    def capture(self) -> Observation:
-        """One wrist RGB-D capture (rendered in the simulator's process)."""
-        return self._call("capture")
+    def capture(self, window: Optional[tuple] = None) -> Observation:
+        """One wrist RGB-D capture (rendered in the simulator's process), of ``window`` only
+        when one is given (:meth:`World.capture`)."""
+        return self._call("capture", window=window)
 
     def ee_pose(self) -> np.ndarray:
         """End-effector pose X_WE, ndarray of shape (4, 4).

@@ -22,7 +22,7 @@ import pybullet as p
 import pybullet_data
 
 from ..camera import (CameraModel, depth_buffer_to_metres, look_at, look_down_pose, matrix_to_gl,
-                      view_matrix_from_pose)
+                      view_matrix_from_pose, window_projection)
 from ..robot import Observation, Reach
 from ..rotations import euler_xyz_to_quat, pose_to_matrix
 from ..scenes import DEFAULT_TRIAL, ObjectSpec, Trial
@@ -158,6 +158,21 @@ class Closeable:
         except Exception:
             pass
 
+
+
+def _in_full_image(shape, corner, rgb, depth, seg):
+    """A window's rgb, depth and segmentation set into empty images of ``shape`` (H, W) with
+    their top-left pixel at ``corner`` (row, col): rgb 0, depth 0 (no measurement), seg -1."""
+    (r0, c0), (h, w) = corner, depth.shape
+    rgb_full = np.zeros(tuple(shape) + (3,), np.uint8)
+    rgb_full[r0:r0 + h, c0:c0 + w] = rgb
+    depth_full = np.zeros(shape, np.float32)
+    depth_full[r0:r0 + h, c0:c0 + w] = depth
+    seg_full = None
+    if seg is not None:
+        seg_full = np.full(shape, -1, np.int32)
+        seg_full[r0:r0 + h, c0:c0 + w] = seg
+    return rgb_full, depth_full, seg_full
 
 class World(Closeable):
     """The thesis's scene in its own PyBullet client.
@@ -444,8 +459,13 @@ class World(Closeable):
         """Pose of the wrist camera X_WC (OpenCV frame: x right, y down, z along the gripper)."""
         return self.robot.hand_pose() @ X_HC
 
-    def capture(self) -> Observation:
+    def capture(self, window: Optional[tuple] = None) -> Observation:
         """One wrist RGB-D capture at the current pose.
+
+        Parameters
+        ----------
+        window : tuple of 4 int, optional
+            ``(row0, row1, col0, col1)``: render only these pixels (:meth:`render`).
 
         Returns
         -------
@@ -455,28 +475,47 @@ class World(Closeable):
             K, X_WC, X_WE and the renderer.
         """
         X_WC = self.camera_pose()
-        return self.render(X_WC, self.camera, X_WE=self.ee_pose())
+        return self.render(X_WC, self.camera, X_WE=self.ee_pose(), window=window)
 
-    def render(self, X_WC: np.ndarray, camera: CameraModel, X_WE=None) -> Observation:
-        """Render the scene from any camera pose (the wrist camera, or a view for pictures)."""
+    def render(self, X_WC: np.ndarray, camera: CameraModel, X_WE=None,
+               window: Optional[tuple] = None) -> Observation:
+        """Render the scene from any camera pose (the wrist camera, or a view for pictures).
+
+        With a ``window`` ``(row0, row1, col0, col1)`` only that rectangle of the image is
+        rendered, through an off-axis frustum at the same pixel size
+        (:func:`litebot.camera.window_projection`), and set into an empty full-size image (rgb
+        0, depth 0, segmentation -1): the same pixels there as the whole image's, in a time
+        that shrinks with the rectangle (``benchmarks/render.py``: 12 ms at 256x256 against 25
+        ms at 512x512). The observation's ``K`` and ``projection`` are the full image's, and
+        ``meta["window"]`` says which pixels were taken (:attr:`Observation.window`).
+        """
         view = view_matrix_from_pose(X_WC)
         proj = camera.projection
+        W, H = camera.width, camera.height
+        r0, r1, c0, c1 = (0, H, 0, W) if window is None else (int(v) for v in window)
+        gl_proj = proj if window is None else window_projection(proj, W, H, (r0, r1, c0, c1))
         renderer = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
         t0 = time.perf_counter()
         flags = 0 if self.segmentation else p.ER_NO_SEGMENTATION_MASK
         with _quiet_stdout():
             w, h, rgba, buf, seg = p.getCameraImage(
-                camera.width, camera.height, matrix_to_gl(view), matrix_to_gl(proj), renderer=renderer,
+                c1 - c0, r1 - r0, matrix_to_gl(view), matrix_to_gl(gl_proj), renderer=renderer,
                 shadow=0, flags=flags, physicsClientId=self.client, **self._light())[:5]
         seconds = time.perf_counter() - t0
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3].copy()
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
         depth = depth_buffer_to_metres(np.asarray(buf, dtype=np.float32).reshape(h, w),
                                        camera.near, camera.far)
         seg = np.asarray(seg, dtype=np.int32).reshape(h, w) if self.segmentation else None
+        meta = {"render_seconds": seconds}
+        if window is not None:
+            meta["window"] = (r0, r1, c0, c1)
+            rgb, depth, seg = _in_full_image((H, W), (r0, c0), rgb, depth, seg)
+        else:
+            rgb = rgb.copy()
         return Observation(rgb=rgb, depth=depth, segmentation=seg, view=view, projection=proj,
                            K=camera.K, X_WC=np.asarray(X_WC, dtype=float),
                            X_WE=np.eye(4) if X_WE is None else X_WE, renderer=self.renderer,
-                           near=camera.near, far=camera.far, meta={"render_seconds": seconds})
+                           near=camera.near, far=camera.far, meta=meta)
 
     def warm_up(self, frames: int = 2) -> None:
         """Render a few tiny frames so that the renderer's one-off start-up cost is paid now.

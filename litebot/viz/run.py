@@ -119,8 +119,8 @@ class FrameRecorder:
     def snap(self) -> None:
         self.frames.append(np.asarray(self.grab()))
 
-    def capture(self):
-        return self.robot.capture()
+    def capture(self, window=None):
+        return robot_capture(self.robot, window)
 
     def ee_pose(self):
         return self.robot.ee_pose()
