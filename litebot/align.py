@@ -114,12 +114,16 @@ class AlignConfig:
         nearest-point error has a floor near the threshold, and the loop would otherwise spend
         every iteration verifying a pose both measures agree on.
     window_margin : float or None
-        After a step the closed loop captures only the rectangle where the object should
-        appear (the demonstration's object points moved by the estimate, seen from the pose the
-        step reached; :func:`next_window`), grown by this share of the image width (0.1: 51 px
-        at 512, some 3.5 cm at the start pose's distance). A rectangle costs a simulator less to
-        render; it is taken again whole when the estimate on it fails or puts the object across
-        its edge (``seconds["retake"]``). None takes every capture whole.
+        With a share (e.g. 0.1: 51 px at 512, some 3.5 cm at the start pose's distance), the
+        closed loop captures after each step only the rectangle where the object should appear
+        (the demonstration's object points moved by the estimate, seen from the pose the step
+        reached; :func:`next_window`), grown by that share of the image width; it is taken
+        again whole when the estimate on it fails or puts the object across its edge
+        (``seconds["retake"]``). A rectangle costs a simulator less to render (12 against 25
+        ms). None (the default) takes every capture whole: measured on ``thesis.json``
+        (``litebot eval --set align.window_margin=0.1``), 0.1 saved some 10 ms a windowed
+        capture but no median (0.14 against 0.13 s) and lost a trial (mug-3, 24/25 against
+        25/25): the estimate's free-space tests see less of the table around the object.
     """
 
     loop: str = "closed"
@@ -139,7 +143,7 @@ class AlignConfig:
     still_m: float = 0.002
     still_deg: float = 1.0
     still_factor: float = 3.0
-    window_margin: Optional[float] = 0.1
+    window_margin: Optional[float] = None
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -785,7 +789,11 @@ def closed_loop(robot: Robot, start: AlignStart, config: AlignConfig,
     the iterations run out or the error grows twice in a row after full steps; then back to the
     best pose measured."""
     iterations, searched, ask = [], [], {}
-    windows = config.window_margin is not None and takes_window(robot)
+    # (not for a line of parts: which placement it is shows only where the line ends, and the
+    # rectangle around the demonstration's part of it would hide the rest; measured on
+    # thesis.json's domino-1, a windowed loop settled one domino off)
+    windows = (config.window_margin is not None and takes_window(robot)
+               and getattr(start.features, "parts", 1) == 1)
     clipped = []  # whether the step after each iteration was cut short by max_step_m / _deg
     converged, reason = False, f"{config.max_iterations} iterations without reaching the threshold"
     for i, m, seconds in _passes(robot, start, config, estimate_config, searched, ask):

@@ -283,6 +283,8 @@ def _override(text: str):
     key, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}")
+    if value in ("None", "none"):  # Python's spelling of JSON's null, as the fields show it
+        return key, None
     try:
         return key, json.loads(value)
     except json.JSONDecodeError:

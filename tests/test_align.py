@@ -435,3 +435,31 @@ def test_the_closed_loop_keeps_only_the_turn_about_the_vertical(monkeypatch):
             np.testing.assert_allclose(X, X_motion @ X_WE_demo, atol=1e-9)
             tilt = np.degrees(np.arccos(np.clip(-X[2, 2], -1.0, 1.0)))  # the camera axis off vertical
             assert tilt == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("miss", [False, True])
+def test_windowed_captures_after_a_step_and_a_retake_when_the_window_misses(miss, monkeypatch):
+    """With ``window_margin`` the captures after a step are rectangles around where the object
+    should appear; one that misses it (planted here: a corner of the image) is taken again
+    whole, and the loop converges all the same."""
+    import litebot.align as align_module
+    from litebot import load_corpus
+
+    if miss:
+        monkeypatch.setattr(align_module, "next_window", lambda *a, **k: (0, 64, 0, 64))
+    demo = load_corpus("data/demos")["mug"]
+    with _world("mug", (0.53, 0.04), 0.4) as world:
+        result = align(world, demo, AlignConfig(window_margin=0.1))
+    its = result.iterations
+    assert result.converged and len(its) >= 2
+    assert its[0].window is None
+    h, w = demo.context.depth.shape
+    for it in its[1:]:
+        # a capture is a rectangle, or was taken again whole when the estimate on the
+        # rectangle failed or cut the object (the planted miss: every time)
+        assert (it.window is None) == ("retake" in it.seconds) and (it.window is None) >= miss
+        if it.window is not None:
+            r0, r1, c0, c1 = it.window
+            assert (r1 - r0) * (c1 - c0) < 0.6 * h * w
+            assert it.to_json()["window"] == list(it.window)
+    assert miss or its[-1].window is not None  # the converged capture was a rectangle

@@ -106,3 +106,32 @@ def test_look_down_pose_centres_the_camera_and_matches_pybullets_rotation():
         X_WC = X_WE @ X_EC
         np.testing.assert_allclose(X_WC[:2, 3], xy, atol=1e-12)
         assert X_WE[2, 3] == height
+
+
+def test_window_projection_maps_the_window_onto_the_whole_frustum(rng):
+    P = camera.projection_matrix(200, 100, 60.0, 0.01, 10.0)
+    window = (10, 60, 50, 170)
+    Pw = camera.window_projection(P, 200, 100, window)
+    # a pixel of the full image lands on the same pixel of the window, shifted by its corner
+    K = camera.intrinsics(200, 100, 60.0)
+    uv = rng.uniform([50, 10], [170, 60], (50, 2))
+    z = rng.uniform(0.2, 2.0, 50)
+    p_C = np.c_[(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z]
+    p_eye = np.c_[p_C[:, 0], -p_C[:, 1], -p_C[:, 2], np.ones(50)]  # OpenGL eye: y up, z back
+    for proj, (w, h), corner in ((P, (200, 100), (0, 0)), (Pw, (120, 50), (50, 10))):
+        clip = p_eye @ proj.T
+        ndc = clip[:, :3] / clip[:, 3:]
+        cols = (ndc[:, 0] + 1) / 2 * w + corner[0]
+        rows = (1 - ndc[:, 1]) / 2 * h + corner[1]
+        np.testing.assert_allclose(np.c_[cols, rows], uv, atol=1e-9)
+        np.testing.assert_allclose(ndc[:, 2], (p_eye @ P.T)[:, 2] / (p_eye @ P.T)[:, 3])
+    with pytest.raises(CameraConfigError, match="row0"):
+        camera.window_projection(P, 200, 100, (60, 10, 0, 10))
+
+
+def test_points_window_grows_clips_and_gives_up_on_most_of_the_image():
+    uv = np.array([[30.5, 40.5], [60.5, 45.5]])
+    assert camera.points_window(uv, (100, 200), 10) == (30, 56, 20, 71)
+    assert camera.points_window(uv - 40, (100, 200), 10) == (0, 16, 0, 31)  # clipped
+    assert camera.points_window(uv + 1000, (100, 200), 10) is None  # nothing in the image
+    assert camera.points_window(uv, (100, 200), 60) is None  # most of the image

@@ -388,3 +388,12 @@ def test_run_trial_positional_form_is_trial_record(poses):
     drop = set(evaluate.TIMING_FIELDS)
     assert ({k: v for k, v in old["trial"].items() if k not in drop}
             == {k: v for k, v in new["trial"].items() if k not in drop})
+
+
+def test_set_reads_none_and_json_values():
+    from litebot.cli import _override
+
+    assert _override("align.window_margin=None") == ("align.window_margin", None)
+    assert _override("align.window_margin=null") == ("align.window_margin", None)
+    assert _override("estimate.n_yaw=6") == ("estimate.n_yaw", 6)
+    assert _override("method=orb") == ("method", "orb")

@@ -317,3 +317,30 @@ def test_grey_table_is_flat_grey_and_wood_is_not(renderer):
     assert np.median(spread) <= 2 and np.percentile(grey.mean(axis=1), 90) < 200
     wood_spread = np.abs(wood - wood.mean(axis=1, keepdims=True)).max(axis=1)
     assert np.median(wood_spread) > 10  # the wood texture is brown
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_a_windowed_capture_is_the_crop_of_the_whole_one(renderer):
+    """An off-axis frustum renders the window's pixels as the whole image has them (to a level
+    of rgb: rasterisation), and leaves the rest without a measurement."""
+    from litebot.robot import capture
+
+    trial = parse_trial({"id": "w", "task": "mug",
+                         "objects": [{"name": "mug", "position": [0.5, 0.0, 0.45]}]})
+    with World.from_trial(trial, image_size=128, renderer=renderer) as w:
+        w.move_to(start_pose([0.5, 0.0], 0.65), teleport=True)
+        whole = w.capture()
+        r0, r1, c0, c1 = window = (20, 90, 35, 128)
+        part = capture(w, window)
+    assert part.window == window and whole.window == (0, 128, 0, 128)
+    assert part.rgb.shape == whole.rgb.shape and part.depth.shape == whole.depth.shape
+    crop = np.s_[r0:r1, c0:c1]
+    assert np.abs(part.rgb[crop].astype(int) - whole.rgb[crop]).max() <= 2
+    depth_diff = np.abs(part.depth[crop] - whole.depth[crop])
+    assert np.mean(depth_diff < 1e-4) > 0.999 and depth_diff.max() < 0.005  # (silhouettes)
+    assert np.mean(part.segmentation[crop] == whole.segmentation[crop]) > 0.995
+    outside = np.ones(whole.depth.shape, bool)
+    outside[crop] = False
+    assert not part.depth[outside].any() and not part.rgb[outside].any()
+    assert np.all(part.segmentation[outside] == -1)
+    np.testing.assert_array_equal(part.K, whole.K)
