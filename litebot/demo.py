@@ -1,4 +1,4 @@
-"""The one demonstration type, and its files on disk (thesis 3.2).
+"""The one demonstration type, and its files on disk (thesis 3.2, 5.1).
 
 A demonstration is a trajectory and the context it was given in, ``Delta = [tau, Sigma]``
 (thesis 3.2.3). The trajectory ``tau`` holds ``K`` keyframes, each the robot state of 3.2.1,
@@ -9,11 +9,27 @@ no environment state, because a trajectory encodes a skill, not a scene. The con
 matrix ``V``; we keep the whole :class:`litebot.robot.Observation` (projection, intrinsics,
 segmentation, camera and end-effector poses, renderer) because later steps use them.
 
+A multi-stage demonstration (thesis 5.1) has one context per stage, ``Sigma_1 ... Sigma_n``: a
+new one is captured whenever the object of interest changes, which the thesis takes to be
+whenever the gripper state changes. :attr:`Demonstration.stages` holds them, each a
+:class:`Stage` with the keyframe it starts at; :attr:`Demonstration.context` is always the first
+stage's, so a single-stage demonstration reads as before. :func:`split_stages` says where the
+stages of a trajectory begin.
+
 On disk a demonstration is a folder::
 
-    <name>/demo.json     format version, metadata, keyframes, the context's matrices
-    <name>/context.npz   rgb (H, W, 3) uint8, depth (H, W) float32 metres, segmentation (H, W) int32
-    <name>/context.png   the context image, for people browsing the folder
+    <name>/demo.json       format version, metadata, keyframes, each context's matrices
+    <name>/context.npz     stage 0: rgb (H, W, 3) uint8, depth (H, W) float32 metres,
+                           segmentation (H, W) int32 (when recorded)
+    <name>/context.png     stage 0's image, for people browsing the folder
+    <name>/context-1.npz   stage 1, the same arrays (multi-stage demonstrations only)
+    <name>/context-1.png   ... and so on, ``context-<n>`` for stage n
+
+Format versions: version 1 (every folder in ``data/demos``) has one context, ``"context"`` in
+``demo.json``, and reads as one stage starting at keyframe 0. Version 2 keeps that key for stage
+0 and adds ``"stages"``: ``[{"start": 0}, {"start": s1, "context": {...}}, ...]``, one entry per
+stage, each later one with its own context (the same fields, its files named in ``"arrays"`` and
+``"image"``). :func:`load` reads both; :func:`save` always writes version 2, one stage or many.
 
 No pickle anywhere: ``np.load(..., allow_pickle=False)`` and JSON. :func:`save` writes a
 temporary folder and renames it into place, so an interrupted save leaves the previous
@@ -35,7 +51,7 @@ import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -45,27 +61,44 @@ from .jsonio import NotJsonableError, to_jsonable
 from .robot import Observation
 
 FORMAT_NAME = "litebot-demonstration"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # what save writes
+READ_VERSIONS = (1, 2)  # what load reads; 1 is the single-context format of data/demos
 KEYFRAME_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw", "g")
 JSON_FILE = "demo.json"
 NPZ_FILE = "context.npz"
 PNG_FILE = "context.png"
-DEMO_FILES = (JSON_FILE, NPZ_FILE, PNG_FILE)
+DEMO_FILES = (JSON_FILE, NPZ_FILE, PNG_FILE)  # any of these marks a folder as a demonstration
 
 UNIT_QUAT_TOL = 1e-6  # |q| must be 1 within this
 RIGID_TOL = 1e-6  # rotation blocks orthonormal within this
 VIEW_TOL = 1e-6  # the view matrix must agree with the camera pose within this
 
 __all__ = [
-    "FORMAT_VERSION", "KEYFRAME_COLUMNS", "DemoFormatError", "KeyframeError", "DemoMeta",
-    "Demonstration", "Corpus", "CorpusWarning", "poses_to_keyframes", "keyframes_to_poses",
-    "check_keyframes", "demos_equal", "save", "load", "load_corpus",
+    "FORMAT_VERSION", "READ_VERSIONS", "KEYFRAME_COLUMNS", "DemoFormatError", "KeyframeError",
+    "StageError", "DemoMeta", "Stage", "StageSplit", "Demonstration", "Corpus", "CorpusWarning",
+    "poses_to_keyframes", "keyframes_to_poses", "check_keyframes", "gripper_changes",
+    "split_stages", "check_stage_starts", "context_files", "demos_equal", "save", "load",
+    "load_corpus",
 ]
 
 
 class KeyframeError(ValueError):
     """Keyframes that are not a (K, 8) array of finite robot states with unit quaternions and
     gripper values in {0, 1}."""
+
+
+class StageError(ValueError):
+    """Stage starts that are not 0 first, then strictly increasing keyframe indices below K.
+
+    Attributes
+    ----------
+    index : int
+        The stage at fault.
+    """
+
+    def __init__(self, index: int, problem: str):
+        self.index = int(index)
+        super().__init__(problem)
 
 
 class DemoFormatError(ValueError):
@@ -182,6 +215,191 @@ def keyframes_to_poses(keyframes) -> Tuple[np.ndarray, np.ndarray]:
     return pose_to_matrix(kf[:, :3], kf[:, 3:7]), kf[:, 7].astype(int)
 
 
+# -- stages (thesis 5.1) --------------------------------------------------------------------
+
+def gripper_changes(keyframes) -> np.ndarray:
+    """Which keyframes change the gripper state.
+
+    Parameters
+    ----------
+    keyframes : array_like of shape (K, 8)
+        Rows ``[x, y, z, qx, qy, qz, qw, g]``. Convention: quaternions are [x, y, z, w].
+
+    Returns
+    -------
+    ndarray of shape (K,), bool
+        True at keyframe ``k >= 1`` when its gripper ``g[k]`` differs from ``g[k - 1]``; keyframe
+        0 is never a change (the gripper before it is not part of the trajectory).
+
+    Examples
+    --------
+    >>> kf = np.tile([0.5, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0], (5, 1))
+    >>> kf[2:4, 7] = 1
+    >>> gripper_changes(kf).tolist()
+    [False, False, True, False, True]
+    """
+    g = check_keyframes(keyframes)[:, 7]
+    return np.concatenate([[False], g[1:] != g[:-1]])
+
+
+def check_stage_starts(starts, n_keyframes: int) -> Tuple[int, ...]:
+    """Check and return the first keyframe of each stage.
+
+    Parameters
+    ----------
+    starts : sequence of int, length n >= 1
+    n_keyframes : int
+        K, the trajectory's length.
+
+    Returns
+    -------
+    tuple of int
+        ``starts``: 0 first, then strictly increasing, each below K (every stage holds at least
+        one keyframe).
+
+    Raises
+    ------
+    StageError
+        Naming the first stage at fault in :attr:`StageError.index`.
+    """
+    starts = list(starts)
+    if not starts:
+        raise StageError(0, "a demonstration has at least one stage, starting at keyframe 0")
+    for i, start in enumerate(starts):
+        if not isinstance(start, (int, np.integer)) or isinstance(start, (bool, np.bool_)):
+            raise StageError(i, f"stage {i} starts at {start!r}; a start is a keyframe index (an integer)")
+        if i == 0 and start != 0:
+            raise StageError(0, f"stage 0 starts at keyframe {start}; it must start at 0")
+        if i > 0 and start <= starts[i - 1]:
+            raise StageError(i, f"stage {i} starts at keyframe {start}, not after stage {i - 1}'s "
+                             f"{starts[i - 1]}; starts must strictly increase")
+        if start >= n_keyframes:
+            raise StageError(i, f"stage {i} starts at keyframe {start} but there are only "
+                             f"{n_keyframes} keyframes (0 to {n_keyframes - 1}); a stage holds at least one")
+    return tuple(int(v) for v in starts)
+
+
+@dataclass(frozen=True)
+class StageSplit:
+    """Where the stages of a trajectory begin, and why.
+
+    Attributes
+    ----------
+    starts : tuple of int
+        First keyframe of each stage; ``starts[0] == 0``.
+    causes : tuple of str
+        Why each stage begins there: ``"start"`` (stage 0), ``"gripper closed"``,
+        ``"gripper opened"`` or ``"cut"`` (a cut by hand).
+    n_keyframes : int
+        K.
+    """
+
+    starts: Tuple[int, ...]
+    causes: Tuple[str, ...]
+    n_keyframes: int
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    @property
+    def ranges(self) -> Tuple[range, ...]:
+        """The keyframe indices of each stage."""
+        ends = self.starts[1:] + (self.n_keyframes,)
+        return tuple(range(a, b) for a, b in zip(self.starts, ends))
+
+
+def split_stages(keyframes, cut=None, at_gripper: bool = True) -> StageSplit:
+    """Split a trajectory into stages at gripper changes and cuts by hand (thesis 5.1).
+
+    The thesis segments a demonstration "every time the object of interest changes", which
+    "generally happens when the gripper closes ... or when the gripper opens", and at test time
+    executes a stage "until the moment the gripper state changes", then captures a new live view,
+    aligns to the next stage's context and resumes "from the key frame step we stopped at".
+
+    We put the boundary at the first keyframe *after* a change: when keyframe ``c`` changes the
+    gripper, stage n ends with ``c`` and stage n + 1 starts at ``c + 1``. A keyframe's gripper
+    state is applied once its pose is reached (:func:`litebot.record.replay`), so keyframe ``c``
+    is the grasp (or the release) itself and belongs with the approach that leads to it; the arm
+    is then aligned to the next object of interest before it moves towards it, with the grasped
+    object already in hand. Starting the stage at ``c`` instead would align, and move the hand,
+    before closing the fingers. A change at the last keyframe starts no stage: nothing is left to
+    execute after it.
+
+    Parameters
+    ----------
+    keyframes : array_like of shape (K, 8)
+        Rows ``[x, y, z, qx, qy, qz, qw, g]``. Convention: quaternions are [x, y, z, w].
+    cut : array_like of shape (K,), bool, optional
+        True at each keyframe where the demonstrator cut a stage by hand: a stage starts at that
+        keyframe (a cut at keyframe 0 is stage 0's start and changes nothing).
+    at_gripper : bool
+        Start a stage after each gripper change; False keeps only the cuts.
+
+    Returns
+    -------
+    StageSplit
+
+    Examples
+    --------
+    Close at keyframe 2, open at keyframe 4 (a pick and a place):
+
+    >>> kf = np.tile([0.5, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0], (6, 1))
+    >>> kf[2:4, 7] = 1
+    >>> split = split_stages(kf)
+    >>> split.starts, split.causes
+    ((0, 3, 5), ('start', 'gripper closed', 'gripper opened'))
+    >>> [list(r) for r in split.ranges]
+    [[0, 1, 2], [3, 4], [5]]
+    """
+    kf = check_keyframes(keyframes)
+    K = kf.shape[0]
+    causes = {0: "start"}
+    if cut is not None:
+        flags = np.asarray(cut, dtype=bool).reshape(-1)
+        if flags.shape[0] != K:
+            raise ValueError(f"cut has {flags.shape[0]} flags for {K} keyframes; give one per keyframe")
+        causes.update({int(k): "cut" for k in np.flatnonzero(flags) if k > 0})
+    if at_gripper:
+        for c in np.flatnonzero(gripper_changes(kf)):
+            if c + 1 < K:  # a change at the last keyframe leaves nothing to execute
+                causes[int(c) + 1] = "gripper closed" if kf[c, 7] else "gripper opened"
+    starts = tuple(sorted(causes))
+    return StageSplit(starts, tuple(causes[k] for k in starts), K)
+
+
+@dataclass(frozen=True, eq=False)
+class Stage:
+    """One stage of a demonstration: where it starts and what the wrist camera saw (thesis 5.1).
+
+    Attributes
+    ----------
+    start : int
+        Index of its first keyframe (0 for the first stage).
+    context : Observation
+        ``Sigma_n``: the wrist capture the arm is aligned to before this stage's keyframes run.
+
+    Notes
+    -----
+    Compared through :func:`demos_equal` (an Observation holds arrays, so ``==`` is identity).
+    """
+
+    start: int
+    context: Observation
+
+
+def context_files(stage: int) -> Tuple[str, str]:
+    """The npz and png file names of stage ``stage``'s context.
+
+    Stage 0 keeps version 1's names so the shipped folders need no change.
+
+    >>> context_files(0), context_files(2)
+    (('context.npz', 'context.png'), ('context-2.npz', 'context-2.png'))
+    """
+    if stage == 0:
+        return NPZ_FILE, PNG_FILE
+    return f"context-{stage}.npz", f"context-{stage}.png"
+
+
 # -- the demonstration -----------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -191,7 +409,9 @@ class DemoMeta:
     Attributes
     ----------
     format_version : int
-        Version of the files' format (:data:`FORMAT_VERSION`).
+        Version of the files it was read from (:data:`FORMAT_VERSION` for one made in memory).
+        :func:`save` always writes :data:`FORMAT_VERSION`, so it describes the files, not the
+        demonstration, and equality ignores it: a version-1 folder saved again compares equal.
     renderer : str
         Renderer of the context image (``"egl"``, ``"tiny"`` or a real camera's name): colours
         differ between renderers, so images are only compared within one.
@@ -213,7 +433,7 @@ class DemoMeta:
     litebot_version: str = __version__
     notes: str = ""
     extra: dict = field(default_factory=dict)
-    format_version: int = FORMAT_VERSION
+    format_version: int = field(default=FORMAT_VERSION, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
@@ -223,7 +443,8 @@ class DemoMeta:
 
 @dataclass(frozen=True, eq=False)
 class Demonstration:
-    """A human demonstration, ``Delta = [tau, Sigma]`` (thesis 3.2.3-3.2.4).
+    """A human demonstration, ``Delta = [tau, Sigma]`` (thesis 3.2.3-3.2.4), in one or more
+    stages (thesis 5.1).
 
     Attributes
     ----------
@@ -235,8 +456,12 @@ class Demonstration:
         ``[x, y, z, qx, qy, qz, qw, g]`` per keyframe, world frame, metres, as recorded.
         Convention: quaternions are [x, y, z, w].
     context : Observation
-        ``Sigma``: the wrist capture taken just before the first keyframe.
+        ``Sigma``: the wrist capture taken just before the first keyframe; the first stage's.
     meta : DemoMeta
+    stages : tuple of Stage
+        Each stage's first keyframe and context, in order (thesis 5.1). Left out, it is the one
+        stage ``(Stage(0, context),)``; given, ``stages[0].context`` must be ``context`` and the
+        starts must pass :func:`check_stage_starts`.
 
     Notes
     -----
@@ -248,6 +473,7 @@ class Demonstration:
     keyframes: np.ndarray
     context: Observation
     meta: DemoMeta
+    stages: Tuple[Stage, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.startswith("."):
@@ -255,14 +481,31 @@ class Demonstration:
         if not isinstance(self.task, str) or not self.task:
             raise ValueError(f"task must be a non-empty string, got {self.task!r}")
         object.__setattr__(self, "keyframes", check_keyframes(self.keyframes))
+        object.__setattr__(self, "stages", self._checked_stages())
+
+    def _checked_stages(self) -> Tuple[Stage, ...]:
+        if not self.stages:
+            return (Stage(0, self.context),)
+        stages = tuple(self.stages)
+        if not all(isinstance(s, Stage) for s in stages):
+            raise TypeError("stages must be Stage(start, context) objects")
+        check_stage_starts([s.start for s in stages], len(self.keyframes))
+        if stages[0].context is not self.context:
+            raise StageError(0, "stages[0].context must be the demonstration's context; pass "
+                             "context=stages[0].context")
+        return stages
 
     @classmethod
     def from_poses(cls, name: str, task: str, X_WE, gripper, context: Observation,
-                   meta: Optional[DemoMeta] = None, notes: str = "", extra: Optional[dict] = None):
-        """Build from poses (K, 4, 4) and gripper states (K,); metadata from the context."""
+                   meta: Optional[DemoMeta] = None, notes: str = "", extra: Optional[dict] = None,
+                   stages: Sequence[Stage] = ()):
+        """Build from poses (K, 4, 4) and gripper states (K,); metadata from the context.
+
+        ``stages``, when given, starts with ``Stage(0, context)`` (see :attr:`stages`).
+        """
         if meta is None:
             meta = make_meta(context, notes=notes, extra=extra)
-        return cls(name, task, poses_to_keyframes(X_WE, gripper), context, meta)
+        return cls(name, task, poses_to_keyframes(X_WE, gripper), context, meta, tuple(stages))
 
     def __len__(self) -> int:
         return int(self.keyframes.shape[0])
@@ -289,6 +532,19 @@ class Demonstration:
         """The context's view matrix V, the thesis's stored extrinsics (3.2.4)."""
         return self.context.view
 
+    def stage_range(self, stage: int) -> range:
+        """The keyframe indices of stage ``stage``: from its start to the next stage's.
+
+        Raises
+        ------
+        IndexError
+            If there is no such stage.
+        """
+        if not 0 <= stage < len(self.stages):
+            raise IndexError(f"stage {stage} of a demonstration with {len(self.stages)} stage(s)")
+        end = self.stages[stage + 1].start if stage + 1 < len(self.stages) else len(self)
+        return range(self.stages[stage].start, end)
+
 
 def make_meta(context: Observation, notes: str = "", extra: Optional[dict] = None) -> DemoMeta:
     """Metadata for a demonstration recorded now with ``context``."""
@@ -308,21 +564,27 @@ def _array_equal(a, b, atol):
     return bool(np.allclose(a, b, rtol=0.0, atol=atol))
 
 
+def _observations_equal(ca: Observation, cb: Observation, atol: float) -> bool:
+    arrays = [(getattr(ca, k), getattr(cb, k)) for k in
+              ("rgb", "depth", "segmentation", "view", "projection", "K", "X_WC", "X_WE")]
+    return (ca.renderer == cb.renderer and ca.near == cb.near and ca.far == cb.far
+            and ca.meta == cb.meta and all(_array_equal(x, y, atol) for x, y in arrays))
+
+
 def demos_equal(a: Demonstration, b: Demonstration, atol: float = 0.0) -> bool:
-    """Whether two demonstrations hold the same name, task, keyframes, context and metadata.
+    """Whether two demonstrations hold the same name, task, keyframes, stages (their starts and
+    contexts, the first being the context) and metadata (but for ``meta.format_version``).
 
     Parameters
     ----------
     atol : float
         Tolerance on float arrays; 0 asks for exact equality (a save/load round trip is exact).
     """
-    ca, cb = a.context, b.context
-    arrays = [(a.keyframes, b.keyframes)] + [(getattr(ca, k), getattr(cb, k)) for k in
-                                             ("rgb", "depth", "segmentation", "view", "projection",
-                                              "K", "X_WC", "X_WE")]
     return (a.name == b.name and a.task == b.task and a.meta == b.meta
-            and ca.renderer == cb.renderer and ca.near == cb.near and ca.far == cb.far
-            and ca.meta == cb.meta and all(_array_equal(x, y, atol) for x, y in arrays))
+            and _array_equal(a.keyframes, b.keyframes, atol)
+            and [s.start for s in a.stages] == [s.start for s in b.stages]
+            and all(_observations_equal(sa.context, sb.context, atol)
+                    for sa, sb in zip(a.stages, b.stages)))
 
 
 # -- writing ---------------------------------------------------------------------------------
@@ -336,29 +598,37 @@ def _jsonable(value):
                         "lists, dicts") from None
 
 
+def _context_json(c: Observation, stage: int) -> dict:
+    npz_name, png_name = context_files(stage)
+    return {
+        "arrays": npz_name,
+        "image": png_name,
+        "has_segmentation": c.segmentation is not None,
+        "image_size": list(c.size),
+        "view": np.asarray(c.view, float).tolist(),
+        "projection": np.asarray(c.projection, float).tolist(),
+        "K": np.asarray(c.K, float).tolist(),
+        "X_WC": np.asarray(c.X_WC, float).tolist(),
+        "X_WE": np.asarray(c.X_WE, float).tolist(),
+        "renderer": c.renderer,
+        "near": float(c.near),
+        "far": float(c.far),
+        "meta": c.meta,
+    }
+
+
 def _to_json(demo: Demonstration) -> dict:
-    c = demo.context
     m = demo.meta
+    later = [{"start": s.start, "context": _context_json(s.context, i)}
+             for i, s in enumerate(demo.stages) if i > 0]
     return {
         "format": FORMAT_NAME,
-        "format_version": m.format_version,
+        "format_version": FORMAT_VERSION,
         "name": demo.name,
         "task": demo.task,
         "keyframes": {"columns": list(KEYFRAME_COLUMNS), "values": demo.keyframes.tolist()},
-        "context": {
-            "arrays": NPZ_FILE,
-            "has_segmentation": c.segmentation is not None,
-            "image_size": list(c.size),
-            "view": np.asarray(c.view, float).tolist(),
-            "projection": np.asarray(c.projection, float).tolist(),
-            "K": np.asarray(c.K, float).tolist(),
-            "X_WC": np.asarray(c.X_WC, float).tolist(),
-            "X_WE": np.asarray(c.X_WE, float).tolist(),
-            "renderer": c.renderer,
-            "near": float(c.near),
-            "far": float(c.far),
-            "meta": c.meta,
-        },
+        "context": _context_json(demo.context, 0),
+        "stages": [{"start": 0}] + later,
         "meta": {"renderer": m.renderer, "image_size": list(m.image_size), "created": m.created,
                  "litebot_version": m.litebot_version, "notes": m.notes, "extra": m.extra},
     }
@@ -395,14 +665,20 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def _check_context_for_save(demo: Demonstration) -> None:
-    c = demo.context
-    h, w = c.rgb.shape[:2]
-    if c.rgb.shape != (h, w, 3) or c.depth.shape != (h, w):
-        raise ValueError(f"context rgb {c.rgb.shape} and depth {c.depth.shape} must be (H, W, 3) and (H, W)")
-    if c.segmentation is not None and np.shape(c.segmentation) != (h, w):
-        raise ValueError(f"context segmentation {np.shape(c.segmentation)} must be ({h}, {w})")
-    if not np.all(np.isfinite(c.depth)):
-        raise ValueError("context depth holds NaN or inf; capture the context again")
+    first = demo.context
+    for i, stage in enumerate(demo.stages):
+        c, what = stage.context, "context" if i == 0 else f"stage {i}'s context"
+        h, w = c.rgb.shape[:2]
+        if c.rgb.shape != (h, w, 3) or c.depth.shape != (h, w):
+            raise ValueError(f"{what} rgb {c.rgb.shape} and depth {c.depth.shape} must be (H, W, 3) and (H, W)")
+        if c.segmentation is not None and np.shape(c.segmentation) != (h, w):
+            raise ValueError(f"{what} segmentation {np.shape(c.segmentation)} must be ({h}, {w})")
+        if not np.all(np.isfinite(c.depth)):
+            raise ValueError(f"{what} depth holds NaN or inf; capture it again")
+        if c.size != first.size or c.renderer != first.renderer:
+            raise ValueError(f"{what} is {c.size[0]}x{c.size[1]} from {c.renderer!r} but stage 0's is "
+                             f"{first.size[0]}x{first.size[1]} from {first.renderer!r}; capture every "
+                             "stage with the same camera settings")
 
 
 def _umask() -> int:
@@ -412,7 +688,8 @@ def _umask() -> int:
 
 
 def save(demo: Demonstration, folder) -> Path:
-    """Write ``demo`` as a folder (``demo.json``, ``context.npz``, ``context.png``).
+    """Write ``demo`` as a folder (``demo.json``, ``context.npz``, ``context.png``, and
+    ``context-<n>.npz``, ``context-<n>.png`` for each later stage n), format version 2.
 
     The files go to a hidden temporary folder beside ``folder``, each flushed to disk, and the
     folder is then renamed into place. An existing demonstration at ``folder`` is first renamed
@@ -435,6 +712,9 @@ def save(demo: Demonstration, folder) -> Path:
     FileExistsError
         If ``folder`` exists and is not a demonstration (it has no ``demo.json``): it is never
         overwritten.
+    ValueError
+        If a context's arrays are malformed, or a later stage's context differs from the first's
+        in image size or renderer; nothing is written.
     """
     folder = Path(folder)
     _check_context_for_save(demo)
@@ -447,8 +727,10 @@ def save(demo: Demonstration, folder) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.saving-", dir=folder.parent))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; a demonstration is not
     try:
-        _write_npz(tmp / NPZ_FILE, demo.context)
-        _write_png(tmp / PNG_FILE, demo.context.rgb)
+        for i, stage in enumerate(demo.stages):
+            npz_name, png_name = context_files(i)
+            _write_npz(tmp / npz_name, stage.context)
+            _write_png(tmp / png_name, stage.context.rgb)
         _write_json(tmp / JSON_FILE, data)
         if folder.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.replaced-", dir=folder.parent))
@@ -527,7 +809,7 @@ def _read_json(path: Path) -> dict:
     return data
 
 
-def _check_version(data: dict, path: Path) -> None:
+def _check_version(data: dict, path: Path) -> int:
     fmt, name = _get(data, "format", path)
     if fmt != FORMAT_NAME:
         raise DemoFormatError(path, name, f"is {fmt!r}, expected {FORMAT_NAME!r}")
@@ -537,9 +819,10 @@ def _check_version(data: dict, path: Path) -> None:
     if version > FORMAT_VERSION:
         raise DemoFormatError(path, name, f"is {version}, newer than this litebot reads "
                               f"({FORMAT_VERSION}); upgrade litebot")
-    if version != FORMAT_VERSION:
+    if version not in READ_VERSIONS:
         raise DemoFormatError(path, name, f"is {version}, not a known version (this litebot reads "
-                              f"{FORMAT_VERSION})")
+                              f"{', '.join(map(str, READ_VERSIONS))})")
+    return version
 
 
 def _read_npz(path: Path, size: Tuple[int, int], has_segmentation: bool) -> dict:
@@ -587,12 +870,102 @@ def _check_png(path: Path, size: Tuple[int, int]) -> None:
         raise DemoFormatError(path, "(image size)", f"is {got[0]}x{got[1]}, expected {size[0]}x{size[1]}")
 
 
+@dataclass(frozen=True)
+class _ContextFields:
+    """What demo.json says of one context, checked, before its files are read."""
+
+    where: str  # its JSON key path, for messages
+    size: Tuple[int, int]
+    has_segmentation: bool
+    matrices: dict
+    renderer: str
+    near: float
+    far: float
+    meta: dict
+
+
+def _context_fields(ctx, jpath: Path, cw: str, stage: int, version: int) -> _ContextFields:
+    if not isinstance(ctx, dict):
+        raise DemoFormatError(jpath, cw, "must be a JSON object")
+    if version >= 2:  # version 1 named no image file and read context.npz whatever "arrays" said
+        for key, expected in zip(("arrays", "image"), context_files(stage)):
+            value, fname = _get(ctx, key, jpath, cw)
+            if value != expected:
+                raise DemoFormatError(jpath, fname, f"is {value!r}; stage {stage}'s file is {expected!r}")
+    size = _size(_get(ctx, "image_size", jpath, cw)[0], jpath, f"{cw}.image_size")
+    has_seg, sname = _get(ctx, "has_segmentation", jpath, cw)
+    if not isinstance(has_seg, bool):
+        raise DemoFormatError(jpath, sname, f"must be true or false, got {has_seg!r}")
+    mats = {}
+    for key, shape, rigid in (("view", (4, 4), False), ("projection", (4, 4), False),
+                              ("K", (3, 3), False), ("X_WC", (4, 4), True), ("X_WE", (4, 4), True)):
+        value, mname = _get(ctx, key, jpath, cw)
+        mats[key] = _matrix(value, shape, jpath, mname, rigid=rigid)
+    if np.abs(mats["view"] - view_matrix_from_pose(mats["X_WC"])).max() > VIEW_TOL:
+        raise DemoFormatError(jpath, f"{cw}.view", f"disagrees with {cw}.X_WC (the view matrix must be "
+                              "view_matrix_from_pose(X_WC))")
+    renderer = _string(_get(ctx, "renderer", jpath, cw)[0], jpath, f"{cw}.renderer")
+    near, far = (_get(ctx, k, jpath, cw)[0] for k in ("near", "far"))
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in (near, far)) \
+            or not 0 < near < far:
+        raise DemoFormatError(jpath, f"{cw}.near/far", f"need finite 0 < near < far, got {near!r}, {far!r}")
+    cmeta, cmname = _get(ctx, "meta", jpath, cw)
+    if not isinstance(cmeta, dict):
+        raise DemoFormatError(jpath, cmname, "must be a JSON object")
+    return _ContextFields(cw, size, has_seg, mats, renderer, float(near), float(far), cmeta)
+
+
+def _load_context(fields: _ContextFields, folder: Path, stage: int) -> Observation:
+    """Read one context's npz and check its png against what demo.json said of it."""
+    npz_name, png_name = context_files(stage)
+    arrays = _read_npz(folder / npz_name, fields.size, fields.has_segmentation)
+    _check_png(folder / png_name, fields.size)
+    m = fields.matrices
+    return Observation(rgb=arrays["rgb"], depth=arrays["depth"], segmentation=arrays.get("segmentation"),
+                       view=m["view"], projection=m["projection"], K=m["K"], X_WC=m["X_WC"],
+                       X_WE=m["X_WE"], renderer=fields.renderer, near=fields.near, far=fields.far,
+                       meta=fields.meta)
+
+
+def _stage_entries(data: dict, jpath: Path, version: int, n_keyframes: int) -> list:
+    """The (start, context fields) of the stages after the first, their starts checked."""
+    if version < 2:
+        return []
+    entries, sw = _get(data, "stages", jpath)
+    if not isinstance(entries, list) or not entries:
+        raise DemoFormatError(jpath, sw, 'must be a non-empty list, [{"start": 0}, ...]')
+    starts = []
+    for i, entry in enumerate(entries):
+        starts.append(_get(entry, "start", jpath, f"{sw}[{i}]")[0])
+    if "context" in entries[0]:
+        raise DemoFormatError(jpath, f"{sw}[0].context", "stage 0's context is the top-level "
+                              "'context'; remove this key")
+    try:
+        check_stage_starts(starts, n_keyframes)
+    except StageError as e:
+        raise DemoFormatError(jpath, f"{sw}[{e.index}].start", str(e)) from None
+    return [(starts[i], _context_fields(_get(entries[i], "context", jpath, f"{sw}[{i}]")[0], jpath,
+                                        f"{sw}[{i}].context", i, version))
+            for i in range(1, len(entries))]
+
+
+def _check_same_camera(jpath: Path, where: str, size, renderer: str, first: _ContextFields,
+                       whose: str) -> None:
+    if tuple(size) != first.size:
+        raise DemoFormatError(jpath, f"{where}.image_size", f"is {list(size)} but {whose} is "
+                              f"{list(first.size)}")
+    if renderer != first.renderer:
+        raise DemoFormatError(jpath, f"{where}.renderer", f"is {renderer!r} but {whose} is {first.renderer!r}")
+
+
 def load(folder) -> Demonstration:
-    """Read and check a demonstration folder written by :func:`save`.
+    """Read and check a demonstration folder written by :func:`save`, format version 1 or 2.
 
     Every field is checked: the format name and version, shapes and dtypes of the arrays,
     finite values, rigid poses, the view matrix against the camera pose, unit quaternions and
-    gripper values in {0, 1}, image sizes across the three files.
+    gripper values in {0, 1}, image sizes across the files; for version 2 also the stages:
+    starts 0 first, strictly increasing, within the keyframes, and each later stage's context,
+    whose image size and renderer must be the first's. A version-1 folder is one stage.
 
     Parameters
     ----------
@@ -607,12 +980,13 @@ def load(folder) -> Demonstration:
     DemoFormatError
         On any problem, naming the file and the field (a missing file, bad JSON, a missing
         field, a truncated npz, a wrong shape or dtype, NaN, a non-unit quaternion, a gripper of
-        0.5, a format version from a newer litebot, ...).
+        0.5, a format version from a newer litebot, a stage starting out of order or beyond the
+        keyframes, a missing ``context-<n>.npz``, ...).
     """
     folder = Path(folder)
     jpath = folder / JSON_FILE
     data = _read_json(jpath)
-    _check_version(data, jpath)
+    version = _check_version(data, jpath)
     name = _string(_get(data, "name", jpath)[0], jpath, "name")
     task = _string(_get(data, "task", jpath)[0], jpath, "task")
 
@@ -627,26 +1001,8 @@ def load(folder) -> Demonstration:
         raise DemoFormatError(jpath, vname, str(e)) from None
 
     ctx, cw = _get(data, "context", jpath)
-    size = _size(_get(ctx, "image_size", jpath, cw)[0], jpath, f"{cw}.image_size")
-    has_seg, sname = _get(ctx, "has_segmentation", jpath, cw)
-    if not isinstance(has_seg, bool):
-        raise DemoFormatError(jpath, sname, f"must be true or false, got {has_seg!r}")
-    mats = {}
-    for key, shape, rigid in (("view", (4, 4), False), ("projection", (4, 4), False),
-                              ("K", (3, 3), False), ("X_WC", (4, 4), True), ("X_WE", (4, 4), True)):
-        value, mname = _get(ctx, key, jpath, cw)
-        mats[key] = _matrix(value, shape, jpath, mname, rigid=rigid)
-    if np.abs(mats["view"] - view_matrix_from_pose(mats["X_WC"])).max() > VIEW_TOL:
-        raise DemoFormatError(jpath, f"{cw}.view", "disagrees with context.X_WC (the view matrix must be "
-                              "view_matrix_from_pose(X_WC))")
-    renderer = _string(_get(ctx, "renderer", jpath, cw)[0], jpath, f"{cw}.renderer")
-    near, far = (_get(ctx, k, jpath, cw)[0] for k in ("near", "far"))
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in (near, far)) \
-            or not 0 < near < far:
-        raise DemoFormatError(jpath, f"{cw}.near/far", f"need finite 0 < near < far, got {near!r}, {far!r}")
-    cmeta, cmname = _get(ctx, "meta", jpath, cw)
-    if not isinstance(cmeta, dict):
-        raise DemoFormatError(jpath, cmname, "must be a JSON object")
+    first = _context_fields(ctx, jpath, cw, 0, version)
+    later = _stage_entries(data, jpath, version, len(keyframes))
 
     m, mw = _get(data, "meta", jpath)
     meta = DemoMeta(
@@ -656,23 +1012,18 @@ def load(folder) -> Demonstration:
         litebot_version=_string(_get(m, "litebot_version", jpath, mw)[0], jpath, f"{mw}.litebot_version"),
         notes=_string(_get(m, "notes", jpath, mw)[0], jpath, f"{mw}.notes", empty_ok=True),
         extra=_get(m, "extra", jpath, mw)[0],
-        format_version=data["format_version"])
+        format_version=version)
     if not isinstance(meta.extra, dict):
         raise DemoFormatError(jpath, f"{mw}.extra", "must be a JSON object")
-    if meta.image_size != size:
-        raise DemoFormatError(jpath, f"{mw}.image_size", f"is {list(meta.image_size)} but the context "
-                              f"is {list(size)}")
-    if meta.renderer != renderer:
-        raise DemoFormatError(jpath, f"{mw}.renderer", f"is {meta.renderer!r} but the context's is {renderer!r}")
+    _check_same_camera(jpath, mw, meta.image_size, meta.renderer, first, "the context's")
+    for _, fields in later:  # one camera: the stages' images are compared with live ones alike
+        _check_same_camera(jpath, fields.where, fields.size, fields.renderer, first, "stage 0's")
 
-    arrays = _read_npz(folder / NPZ_FILE, size, has_seg)
-    _check_png(folder / PNG_FILE, size)
-    context = Observation(rgb=arrays["rgb"], depth=arrays["depth"], segmentation=arrays.get("segmentation"),
-                          view=mats["view"], projection=mats["projection"], K=mats["K"],
-                          X_WC=mats["X_WC"], X_WE=mats["X_WE"], renderer=renderer,
-                          near=float(near), far=float(far), meta=cmeta)
+    context = _load_context(first, folder, 0)
+    stages = (Stage(0, context),) + tuple(Stage(start, _load_context(fields, folder, i))
+                                          for i, (start, fields) in enumerate(later, start=1))
     try:
-        return Demonstration(name, task, keyframes, context, meta)
+        return Demonstration(name, task, keyframes, context, meta, stages)
     except ValueError as e:
         raise DemoFormatError(jpath, "name", str(e)) from None
 

@@ -1,5 +1,6 @@
 """Demonstrations on disk: round trips, every corruption named by file and field, interrupted
-saves, corpora that report what they skip, and the five recorded demonstrations."""
+saves, corpora that report what they skip, the five recorded demonstrations, and the stages of a
+multi-stage demonstration (thesis 5.1): where they split, their files, format versions 1 and 2."""
 
 import json
 import os
@@ -26,22 +27,30 @@ def _down(position, yaw=0.0):
     return X
 
 
-def make_demo(name="lego", size=16, seed=0, segmentation=True, K=3):
+def make_context(size=16, seed=0, segmentation=True, position=(0.5, 0.0, 0.6)):
     rng = np.random.default_rng(seed)
     cam = CameraModel(size, size)
-    X_WE = _down([0.5, 0.0, 0.6])
+    X_WE = _down(position)
     X_WC = X_WE.copy()
     X_WC[:3, 3] += [0.06, 0.0, 0.075]
-    context = Observation(
+    return Observation(
         rgb=rng.integers(0, 256, (size, size, 3), dtype=np.uint8),
         depth=rng.uniform(0.1, 1.0, (size, size)).astype(np.float32),
         segmentation=rng.integers(-1, 4, (size, size)).astype(np.int32) if segmentation else None,
         view=view_matrix_from_pose(X_WC), projection=cam.projection, K=cam.K, X_WC=X_WC, X_WE=X_WE,
         renderer="egl", near=cam.near, far=cam.far, meta={"render_seconds": 0.05})
+
+
+def make_demo(name="lego", size=16, seed=0, segmentation=True, K=3, gripper=None, starts=(0,)):
+    """A K-keyframe demonstration; ``starts`` beyond 0 add stages, each with its own context."""
+    contexts = [make_context(size, seed + 10 * i, segmentation, position=(0.5, 0.1 * i, 0.6))
+                for i in range(len(starts))]
     poses = np.stack([_down([0.5, 0.0, 0.6 - 0.05 * k], yaw=0.3 * k) for k in range(K)])
-    gripper = [0] * (K - 1) + [1]
-    return dm.Demonstration.from_poses(name, "lego", poses, gripper, context, notes="a test",
-                                       extra={"actions": [{"do": "keyframe"}], "tuple": (1, 2)})
+    gripper = [0] * (K - 1) + [1] if gripper is None else gripper
+    stages = [dm.Stage(s, c) for s, c in zip(starts, contexts)] if len(starts) > 1 else ()
+    return dm.Demonstration.from_poses(name, "lego", poses, gripper, contexts[0], notes="a test",
+                                       extra={"actions": [{"do": "keyframe"}], "tuple": (1, 2)},
+                                       stages=stages)
 
 
 @pytest.fixture
@@ -123,8 +132,8 @@ def _edit_json(folder, edit):
     path.write_text(json.dumps(data))
 
 
-def _rewrite_npz(folder, **changes):
-    path = folder / "context.npz"
+def _rewrite_npz(folder, name="context.npz", **changes):
+    path = folder / name
     with np.load(path) as npz:
         arrays = {k: npz[k] for k in npz.files}
     arrays.update(changes)
@@ -183,17 +192,21 @@ CORRUPTIONS = {
 }
 
 
-@pytest.mark.parametrize("corruption", list(CORRUPTIONS))
-def test_every_corruption_is_named(saved, corruption):
-    _, folder = saved
-    corrupt, filename, field = CORRUPTIONS[corruption]
-    corrupt(folder)
+def _assert_named(folder, filename, field):
     with pytest.raises(dm.DemoFormatError) as info:
         dm.load(folder)
     message = str(info.value)
     assert info.value.path.name == filename, message
     assert info.value.field == field, message
     assert filename in message and repr(field) in message
+
+
+@pytest.mark.parametrize("corruption", list(CORRUPTIONS))
+def test_every_corruption_is_named(saved, corruption):
+    _, folder = saved
+    corrupt, filename, field = CORRUPTIONS[corruption]
+    corrupt(folder)
+    _assert_named(folder, filename, field)
 
 
 def test_future_version_says_upgrade(saved):
@@ -303,3 +316,213 @@ def test_the_five_demonstrations_load_and_agree_with_their_metadata():
         assert demo.context.X_WE[2, 3] > 0.54 and demo.context.X_WC[2, 2] < -0.999
         assert demo.meta.extra["actions"][0]["do"] == "go_to"
         assert demo.meta.extra["trial"]["id"] == f"{demo.task}-demo"
+
+
+# -- stages (thesis 5.1) -----------------------------------------------------------------------
+
+def _keyframes(gripper):
+    kf = np.tile([0.5, 0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0], (len(gripper), 1))
+    kf[:, 2] -= 0.01 * np.arange(len(gripper))
+    kf[:, 7] = gripper
+    return kf
+
+
+def test_stages_start_right_after_each_gripper_change():
+    # pick, place, pick again, place again: close at 2, open at 4, close at 6, open at 8 (the last)
+    kf = _keyframes([0, 0, 1, 1, 0, 0, 1, 1, 0])
+    assert dm.gripper_changes(kf).tolist() == [False, False, True, False, True, False, True, False, True]
+    split = dm.split_stages(kf)
+    assert split.starts == (0, 3, 5, 7)  # the release at the last keyframe leaves nothing to run
+    assert split.causes == ("start", "gripper closed", "gripper opened", "gripper closed")
+    assert [list(r) for r in split.ranges] == [[0, 1, 2], [3, 4], [5, 6], [7, 8]]
+    assert len(split) == 4 and split.n_keyframes == 9
+    # each stage but the first begins with the gripper as the change left it
+    assert [kf[s, 7] for s in split.starts[1:]] == [1, 0, 1]
+
+
+def test_a_gripper_closed_from_the_start_is_no_change():
+    assert dm.split_stages(_keyframes([1, 1, 1])).starts == (0,)
+    assert dm.split_stages(_keyframes([0])).starts == (0,)
+
+
+def test_cuts_by_hand_and_the_gripper_switch():
+    kf = _keyframes([0, 0, 1, 1, 1])
+    cut = [True, False, False, False, True]  # a cut at keyframe 0 is stage 0's own start
+    split = dm.split_stages(kf, cut=cut)
+    assert split.starts == (0, 3, 4) and split.causes == ("start", "gripper closed", "cut")
+    assert dm.split_stages(kf, cut=cut, at_gripper=False).starts == (0, 4)
+    assert dm.split_stages(kf, at_gripper=False).starts == (0,)
+    both = dm.split_stages(kf, cut=[0, 0, 0, 1, 0])  # a cut where the gripper cuts anyway
+    assert both.starts == (0, 3) and both.causes == ("start", "gripper closed")
+    with pytest.raises(ValueError, match="one per keyframe"):
+        dm.split_stages(kf, cut=[True])
+
+
+def test_the_shipped_lego_splits_after_its_grasp():
+    demo = dm.load(DATA / "demos" / "lego")  # above, down to the grasp, close, lift
+    assert demo.gripper.tolist() == [0, 0, 1, 1]
+    assert dm.split_stages(demo.keyframes).starts == (0, 3)
+
+
+@pytest.mark.parametrize("starts, words", [
+    ((1, 3), "must start at 0"),
+    ((0, 3, 3), "strictly increase"),
+    ((0, 4, 2), "strictly increase"),
+    ((0, 6), "only 6 keyframes"),
+    ((0, 2.0), "integer"),
+    ((), "at least one stage"),
+])
+def test_bad_stage_starts_are_refused(starts, words):
+    with pytest.raises(dm.StageError, match=words):
+        dm.check_stage_starts(starts, 6)
+
+
+def test_a_demonstration_checks_its_stages():
+    demo = make_demo(K=6, gripper=[0, 0, 1, 1, 0, 0], starts=(0, 3, 5))
+    assert [s.start for s in demo.stages] == [0, 3, 5] and demo.stages[0].context is demo.context
+    assert [list(demo.stage_range(i)) for i in range(3)] == [[0, 1, 2], [3, 4], [5]]
+    with pytest.raises(IndexError, match="3 stage"):
+        demo.stage_range(3)
+    with pytest.raises(dm.StageError, match="strictly increase"):
+        make_demo(K=6, starts=(0, 3, 3))
+    with pytest.raises(dm.StageError, match="only 6 keyframes"):
+        make_demo(K=6, starts=(0, 6))
+    with pytest.raises(dm.StageError, match="context=stages"):
+        dm.Demonstration(demo.name, demo.task, demo.keyframes, make_context(seed=5), demo.meta,
+                         demo.stages)
+    single = make_demo()
+    assert len(single.stages) == 1 and single.stages[0].context is single.context
+    assert list(single.stage_range(0)) == [0, 1, 2]
+
+
+def test_demos_equal_compares_the_stages():
+    a = make_demo(K=6, starts=(0, 3))
+    assert a == make_demo(K=6, starts=(0, 3))
+    assert a != make_demo(K=6, starts=(0, 4))
+    assert a != make_demo(K=6)
+    changed = dm.Demonstration(a.name, a.task, a.keyframes, a.context, a.meta,
+                               (a.stages[0], dm.Stage(3, make_context(seed=99))))
+    assert changed != a  # only stage 1's context differs
+
+
+def test_multi_stage_round_trip_is_exact(tmp_path):
+    demo = make_demo(K=6, gripper=[0, 0, 1, 1, 0, 0], starts=(0, 3, 5))
+    folder = dm.save(demo, tmp_path / "two-picks")
+    assert sorted(os.listdir(folder)) == ["context-1.npz", "context-1.png", "context-2.npz",
+                                          "context-2.png", "context.npz", "context.png", "demo.json"]
+    data = json.loads((folder / "demo.json").read_text())
+    assert data["format_version"] == 2 == dm.FORMAT_VERSION
+    assert [e["start"] for e in data["stages"]] == [0, 3, 5] and "context" not in data["stages"][0]
+    assert data["stages"][2]["context"]["arrays"] == "context-2.npz"
+    back = dm.load(folder)
+    assert back == demo and len(back.stages) == 3 and back.stages[0].context is back.context
+    np.testing.assert_array_equal(back.stages[2].context.rgb, demo.stages[2].context.rgb)
+    assert back.meta.format_version == 2
+
+
+def test_a_single_stage_demonstration_is_written_as_version_2(tmp_path):
+    folder = dm.save(make_demo(), tmp_path / "d")
+    data = json.loads((folder / "demo.json").read_text())
+    assert data["format_version"] == 2 and data["stages"] == [{"start": 0}]
+    assert sorted(os.listdir(folder)) == ["context.npz", "context.png", "demo.json"]
+
+
+def _as_version_1(data):
+    """demo.json as litebot wrote it before stages: no "stages", no "image"."""
+    data["format_version"] = 1
+    data.pop("stages")
+    data["context"].pop("image")
+
+
+def test_a_version_1_folder_loads_as_one_stage(saved):
+    demo, folder = saved
+    _edit_json(folder, _as_version_1)
+    back = dm.load(folder)
+    assert back == demo and back.meta.format_version == 1
+    assert len(back.stages) == 1 and back.stages[0].start == 0 and back.stages[0].context is back.context
+
+
+def test_the_shipped_version_1_demonstrations_are_one_stage_and_save_as_version_2(tmp_path):
+    for path in sorted((DATA / "demos").iterdir()):
+        assert json.loads((path / "demo.json").read_text())["format_version"] == 1, path
+        demo = dm.load(path)
+        assert demo.meta.format_version == 1
+        assert len(demo.stages) == 1 and demo.stages[0].start == 0
+        assert demo.stages[0].context is demo.context and list(demo.stage_range(0)) == list(range(len(demo)))
+        again = dm.load(dm.save(demo, tmp_path / path.name))
+        assert again == demo and again.meta.format_version == 2
+
+
+def test_interrupted_multi_stage_save_leaves_the_previous_demonstration(tmp_path, monkeypatch):
+    old = make_demo(K=6, starts=(0, 3, 5), seed=0)
+    folder = dm.save(old, tmp_path / "staged")
+    for name, n, partial in (("_write_npz", 2, False),  # stage 1's npz
+                             ("_fsync_write", 3, True),  # half of stage 1's npz bytes
+                             ("_write_png", 3, False)):  # stage 2's png
+        monkeypatch.setattr(dm, name, _fail_on_call(n, getattr(dm, name), partial))
+        with pytest.raises(KeyboardInterrupt):
+            dm.save(make_demo(K=6, starts=(0, 2, 4), seed=1), folder)
+        monkeypatch.undo()
+        assert dm.load(folder) == old, name
+        assert [p.name for p in tmp_path.iterdir()] == ["staged"], "temporary folders left behind"
+
+
+def _stage_entry(i, edit):
+    def apply(data):
+        edit(data["stages"][i])
+    return apply
+
+
+STAGE_CORRUPTIONS = {
+    "missing stage npz": (lambda f: (f / "context-1.npz").unlink(), "context-1.npz", "(file)"),
+    "missing stage png": (lambda f: (f / "context-2.png").unlink(), "context-2.png", "(file)"),
+    "truncated stage npz": (lambda f: (f / "context-2.npz").write_bytes(b"PK\x03\x04"), "context-2.npz",
+                            "(file)"),
+    "stage depth wrong shape": (lambda f: _rewrite_npz(f, "context-1.npz", depth=np.ones((8, 8), np.float32)),
+                                "context-1.npz", "depth"),
+    "starts not increasing": (lambda f: _edit_json(f, _stage_entry(2, lambda e: e.update(start=3))),
+                              "demo.json", "stages[2].start"),
+    "start beyond the keyframes": (lambda f: _edit_json(f, _stage_entry(2, lambda e: e.update(start=6))),
+                                   "demo.json", "stages[2].start"),
+    "stage 0 not at 0": (lambda f: _edit_json(f, _stage_entry(0, lambda e: e.update(start=1))),
+                         "demo.json", "stages[0].start"),
+    "start not an integer": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e.update(start="3"))),
+                             "demo.json", "stages[1].start"),
+    "missing start": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e.pop("start"))),
+                      "demo.json", "stages[1].start"),
+    "missing stages": (lambda f: _edit_json(f, lambda d: d.pop("stages")), "demo.json", "stages"),
+    "empty stages": (lambda f: _edit_json(f, lambda d: d.update(stages=[])), "demo.json", "stages"),
+    "missing stage context": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e.pop("context"))),
+                              "demo.json", "stages[1].context"),
+    "stage 0 with a context": (lambda f: _edit_json(f, lambda d: d["stages"][0].update(context=d["context"])),
+                               "demo.json", "stages[0].context"),
+    "stage view missing": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e["context"].pop("view"))),
+                           "demo.json", "stages[1].context.view"),
+    "stage X_WC not rigid": (lambda f: _edit_json(f, _stage_entry(2, lambda e: e["context"]["X_WC"][0]
+                                                                  .__setitem__(0, 2.0))),
+                             "demo.json", "stages[2].context.X_WC"),
+    "stage file name wrong": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e["context"].update(
+        arrays="../elsewhere.npz"))), "demo.json", "stages[1].context.arrays"),
+    "stage image size differs": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e["context"].update(
+        image_size=[32, 32]))), "demo.json", "stages[1].context.image_size"),
+    "stage renderer differs": (lambda f: _edit_json(f, _stage_entry(1, lambda e: e["context"].update(
+        renderer="tiny"))), "demo.json", "stages[1].context.renderer"),
+    "version 0": (lambda f: _edit_json(f, lambda d: d.update(format_version=0)), "demo.json", "format_version"),
+}
+
+
+@pytest.mark.parametrize("corruption", list(STAGE_CORRUPTIONS))
+def test_every_stage_corruption_is_named(tmp_path, corruption):
+    folder = dm.save(make_demo(K=6, gripper=[0, 0, 1, 1, 0, 0], starts=(0, 3, 5)), tmp_path / "staged")
+    corrupt, filename, field = STAGE_CORRUPTIONS[corruption]
+    corrupt(folder)
+    _assert_named(folder, filename, field)
+
+
+def test_saving_stages_from_different_cameras_is_refused(tmp_path):
+    demo = make_demo(K=4)
+    mixed = dm.Demonstration(demo.name, demo.task, demo.keyframes, demo.context, demo.meta,
+                             (demo.stages[0], dm.Stage(2, make_context(size=8))))
+    with pytest.raises(ValueError, match="same camera"):
+        dm.save(mixed, tmp_path / "mixed")
+    assert list(tmp_path.iterdir()) == []
