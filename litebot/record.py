@@ -1,4 +1,4 @@
-"""Recording demonstrations by jogging the arm, and replaying them (thesis 3.1.2).
+"""Recording demonstrations by jogging the arm, and replaying them (thesis 3.1.2, 5.1).
 
 The thesis's recorder was driven by a game controller: the user moves the end effector in
 Cartesian world coordinates, saves the current pose as a keyframe when it is right, and can
@@ -6,6 +6,10 @@ revert the arm to the last saved keyframe after a mistake. :class:`Recorder` is 
 without the controller: each button of :func:`litebot.widgets.recorder_panel` (or each line of
 ``data/record_demos.py``) calls one of its methods. It touches the arm only through the
 :class:`litebot.robot.Robot` protocol, as does :func:`replay`.
+
+For a multi-stage task (thesis 5.1: pick the spoon, then place it in the mug) the recorder
+captures a context for each stage: at every gripper change when ``auto_stage`` is on, and
+wherever the demonstrator cuts by hand (:meth:`Recorder.cut_stage`).
 
 Convention: quaternions are [x, y, z, w]; poses are 4x4 matrices in the world frame, metres.
 """
@@ -17,7 +21,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from .demo import Demonstration, make_meta
+from .demo import Demonstration, Stage, make_meta
 from .robot import MoveRefused, Observation, Robot
 from .rotations import axis_angle_to_quat, quat_to_matrix
 
@@ -91,12 +95,28 @@ def jogged_pose(X_WE: np.ndarray, dp_W=(0.0, 0.0, 0.0), rotvec_E=(0.0, 0.0, 0.0)
 
 
 class Recorder:
-    """Record one demonstration by jogging an arm (thesis 3.1.2).
+    """Record one demonstration by jogging an arm (thesis 3.1.2), in one stage or several (5.1).
 
     Capture the context first (:meth:`capture_context`, thesis 3.2.4: the scene before the
     demonstration), then jog the end effector, open or close the gripper, and save keyframes
     (:meth:`keyframe`); :meth:`undo` brings the arm back to the last keyframe. :meth:`finish`
     returns the :class:`~litebot.demo.Demonstration`.
+
+    Stages (thesis 5.1). A new stage starts, with its own context captured by
+    ``robot.capture()`` as the first one is, in two ways:
+
+    - with ``auto_stage`` on, when a saved keyframe changes the gripper: the context is captured
+      right after that keyframe is saved, before the arm moves on, so it shows what the live
+      camera will see at test time once that keyframe has been executed (the pose reached, the
+      gripper closed or opened), and the stage starts at the next keyframe, where
+      :func:`litebot.demo.split_stages` puts the boundary. We capture at the keyframe rather than
+      at the gripper button so that jogging between the toggle and the save moves the view too.
+    - by hand, :meth:`cut_stage` (the panel's "cut stage here"): the context is captured at the
+      current pose, which need not be a keyframe's (move up to see the next object whole), and
+      the stage starts at the next keyframe saved.
+
+    A stage whose start is dropped with its keyframe (:meth:`drop_keyframe`) goes too; a stage
+    cut after the last keyframe holds none and :meth:`finish` leaves it out.
 
     Keyframes store the commanded pose (reached within the arm's tolerance, 1 mm and 0.5 degrees
     in the simulator), so jogs add up exactly: two presses of 2 cm are 4 cm.
@@ -112,12 +132,23 @@ class Recorder:
     steps : int, optional
         Interpolation waypoints per motion, passed to ``robot.move_to``; None lets the robot
         choose (1 cm / 3 degrees per waypoint in the simulator).
+    auto_stage : bool
+        Start a new stage at each gripper change. Off by default: every single-object task
+        closes the gripper once, to grasp what it then lifts or pushes, and its object of
+        interest never changes; with this on, the five demonstrations of ``data/demos`` recorded
+        again would become two stages each, and the pipeline would stop after the grasp to align
+        again to the object in its hand. Turn it on for tasks whose object of interest changes
+        when the gripper does.
 
     Attributes
     ----------
     context : Observation or None
+        Stage 0's context.
     keyframes : list of (ndarray of shape (4, 4), int)
         Pose and gripper state (0 open, 1 closed) of each saved keyframe.
+    later_stages : list of Stage
+        The stages after the first, in order of their start keyframe.
+    auto_stage : bool
     actions : list of dict
         Every action taken, in order: the recipe to record the same demonstration again.
     message : str
@@ -125,7 +156,8 @@ class Recorder:
     """
 
     def __init__(self, robot: Robot, translate_step: float = DEFAULT_TRANSLATE_M,
-                 rotate_step: float = DEFAULT_ROTATE_RAD, steps: Optional[int] = None):
+                 rotate_step: float = DEFAULT_ROTATE_RAD, steps: Optional[int] = None,
+                 auto_stage: bool = False):
         self.robot = robot
         self.translate_step = float(translate_step)
         self.rotate_step = float(rotate_step)
@@ -134,6 +166,8 @@ class Recorder:
         self.gripper = int(bool(robot.gripper_closed))
         self.context: Optional[Observation] = None
         self.keyframes: List[Tuple[np.ndarray, int]] = []
+        self.later_stages: List[Stage] = []
+        self.auto_stage = bool(auto_stage)
         self.actions: List[dict] = []
         self.message = "ready: capture the context, then jog and save keyframes"
 
@@ -219,20 +253,62 @@ class Recorder:
         if self.keyframes:
             raise RecorderError("the context must be captured before the first keyframe (thesis 3.2.4: "
                                 "the scene as it was when the demonstration began); start a new "
-                                "Recorder in a fresh scene to capture another")
+                                "Recorder in a fresh scene to capture another, or cut_stage() to "
+                                "start a new stage with its own context (thesis 5.1)")
         self.actions.append({"do": "capture_context"})
         self.context = self.robot.capture()
         self.message = f"context captured at {np.round(self.target[:3, 3], 3).tolist()} m"
         return self.context
 
     def keyframe(self) -> int:
-        """Save the current pose and gripper state as the next keyframe; return its index."""
+        """Save the current pose and gripper state as the next keyframe; return its index.
+
+        With :attr:`auto_stage` on, a keyframe whose gripper differs from the previous one's
+        ends its stage: the next stage's context is captured here, now.
+        """
         self.actions.append({"do": "keyframe"})
+        k = len(self.keyframes)
         self.keyframes.append((self.target.copy(), self.gripper))
-        self.message = (f"keyframe {len(self.keyframes) - 1} saved at "
-                        f"{np.round(self.target[:3, 3], 3).tolist()} m, gripper "
+        self.message = (f"keyframe {k} saved at {np.round(self.target[:3, 3], 3).tolist()} m, gripper "
                         f"{'closed' if self.gripper else 'open'}")
-        return len(self.keyframes) - 1
+        if self.auto_stage and k > 0 and self.gripper != self.keyframes[k - 1][1]:
+            self.actions.append({"do": "stage_at_gripper", "start": k + 1})
+            self._capture_stage(k + 1)
+        return k
+
+    def cut_stage(self) -> Observation:
+        """End the stage at the last keyframe saved: capture the next stage's context here, now
+        (thesis 5.1); the next keyframe saved is the new stage's first.
+
+        For an object of interest that changes without the gripper changing, or with
+        :attr:`auto_stage` off. Cutting again before the next keyframe captures the context again.
+
+        Raises
+        ------
+        RecorderError
+            Before the first keyframe: stage 0's context is :meth:`capture_context`'s.
+        """
+        if not self.keyframes:
+            raise RecorderError("nothing to cut yet: the first stage's context is capture_context() "
+                                "(the panel's 'context' button), before the first keyframe")
+        self.actions.append({"do": "cut_stage", "start": len(self.keyframes)})
+        return self._capture_stage(len(self.keyframes))
+
+    def _capture_stage(self, start: int) -> Observation:
+        context = self.robot.capture()
+        replaced = [s for s in self.later_stages if s.start == start]
+        self.later_stages = [s for s in self.later_stages if s.start != start] + [Stage(start, context)]
+        n = len(self.later_stages)
+        self.message += (f"; stage {n} context {'captured again' if replaced else 'captured'} at "
+                         f"{np.round(self.target[:3, 3], 3).tolist()} m, the stage starts at keyframe {start}")
+        return context
+
+    @property
+    def stages(self) -> Tuple[Stage, ...]:
+        """Every stage so far, stage 0 first (empty before :meth:`capture_context`); the last may
+        still wait for its first keyframe."""
+        first = (Stage(0, self.context),) if self.context is not None else ()
+        return first + tuple(self.later_stages)
 
     def undo(self) -> JogResult:
         """Revert the arm to the last saved keyframe, its pose and its gripper state (thesis
@@ -247,7 +323,13 @@ class Recorder:
             return JogResult(False, self.message, self.target.copy())
         self.actions.append({"do": "drop_keyframe"})
         self.keyframes.pop()
-        return self._revert()
+        # a stage that started after the dropped keyframe started at nothing
+        dropped = [s for s in self.later_stages if s.start > len(self.keyframes)]
+        self.later_stages = [s for s in self.later_stages if s.start <= len(self.keyframes)]
+        result = self._revert()
+        if dropped:
+            self.message += f"; the stage that began after it is gone ({len(self.stages)} stage(s) left)"
+        return result
 
     def _revert(self) -> JogResult:
         if self.keyframes:
@@ -267,7 +349,7 @@ class Recorder:
 
     # the panel's buttons, and data/record_demos.py's recipes, by name
     BUTTONS = ("+x", "-x", "+y", "-y", "+z", "-z", "+yaw", "-yaw", "gripper", "context",
-               "keyframe", "undo", "drop")
+               "keyframe", "undo", "drop", "cut")
 
     def press(self, button: str):
         """Do what the panel's button ``button`` does (one of :attr:`BUTTONS`).
@@ -280,7 +362,8 @@ class Recorder:
         if button in ("+yaw", "-yaw"):
             return self.turn(+1 if button[0] == "+" else -1)
         actions = {"gripper": self.toggle_gripper, "context": self.capture_context,
-                   "keyframe": self.keyframe, "undo": self.undo, "drop": self.drop_keyframe}
+                   "keyframe": self.keyframe, "undo": self.undo, "drop": self.drop_keyframe,
+                   "cut": self.cut_stage}
         if button not in actions:
             raise ValueError(f"unknown button {button!r}; buttons are {list(self.BUTTONS)}")
         return actions[button]()
@@ -299,7 +382,8 @@ class Recorder:
         """The recorded :class:`~litebot.demo.Demonstration`.
 
         Its metadata keeps the renderer and image size of the context, ``notes``, and in
-        ``extra["actions"]`` the action log (plus anything in ``extra``).
+        ``extra["actions"]`` the action log (plus anything in ``extra``). Its stages are
+        :attr:`stages` but for one cut after the last keyframe (it would hold no keyframe).
 
         Raises
         ------
@@ -319,7 +403,9 @@ class Recorder:
         gripper = np.array([g for _, g in self.keyframes])
         extra = {**(extra or {}), "actions": list(self.actions)}
         meta = make_meta(self.context, notes=notes, extra=extra)
-        return Demonstration.from_poses(name, task, poses, gripper, self.context, meta=meta)
+        stages = [s for s in self.stages if s.start < len(self.keyframes)]
+        return Demonstration.from_poses(name, task, poses, gripper, self.context, meta=meta,
+                                        stages=stages)
 
 
 # -- replay ----------------------------------------------------------------------------------
@@ -393,8 +479,9 @@ def perform(recorder: Recorder, line: str):
 
     A recipe is the list of presses that made a demonstration, so it can be recorded again
     (``data/record_demos.py``). A line is a button of :attr:`Recorder.BUTTONS`, optionally
-    repeated (``"-z*3"``: three presses), or a step-size setting: ``"step 0.02"`` (metres per
-    translation press) or ``"turn 15"`` (degrees per yaw press).
+    repeated (``"-z*3"``: three presses), or a setting: ``"step 0.02"`` (metres per
+    translation press), ``"turn 15"`` (degrees per yaw press), ``"auto-stage on"`` or
+    ``"auto-stage off"`` (:attr:`Recorder.auto_stage`).
 
     Returns
     -------
@@ -402,6 +489,11 @@ def perform(recorder: Recorder, line: str):
     that no longer works must say so, not record something else.
     """
     words = line.split()
+    if len(words) == 2 and words[0] == "auto-stage":
+        if words[1] not in ("on", "off"):
+            raise ValueError(f"recipe line {line!r}: auto-stage is 'on' or 'off'")
+        recorder.auto_stage = words[1] == "on"
+        return None
     if len(words) == 2 and words[0] in ("step", "turn"):
         value = float(words[1])
         if words[0] == "step":

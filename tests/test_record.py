@@ -1,5 +1,6 @@
-"""The recorder (thesis 3.1.2) on a small simulated world, and the replay of the five
-demonstrations in their own scenes: each must pass its task's check."""
+"""The recorder (thesis 3.1.2) on a small simulated world and on a fake arm, its stages (thesis
+5.1: a new context at each gripper change, or where the demonstrator cuts), and the replay of the
+five demonstrations in their own scenes: each must pass its task's check."""
 
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from litebot import record as rec
-from litebot.demo import load, load_corpus
+from litebot.demo import load, load_corpus, save, split_stages
 from litebot.scenes import load_suite
 
 from litebot.sim import World, start_pose  # noqa: E402
@@ -94,6 +95,109 @@ def test_replay_applies_gripper_changes_after_reaching_the_pose():
     assert arm.calls[0] == ("move", np.round(demo.context.X_WE[2, 3], 3), 3)
 
 
+class CameraArm(FakeArm):
+    """A FakeArm with a camera: each capture is logged with the gripper state and height it saw,
+    and its image holds the capture's number."""
+
+    def capture(self):
+        from litebot.camera import CameraModel, view_matrix_from_pose
+        from litebot.robot import Observation
+
+        n = sum(call[0] == "capture" for call in self.calls)
+        self.calls.append(("capture", self.gripper_closed, np.round(self.X[2, 3], 3)))
+        cam = CameraModel(4, 4)
+        return Observation(rgb=np.full((4, 4, 3), n, np.uint8), depth=np.ones((4, 4), np.float32),
+                           segmentation=None, view=view_matrix_from_pose(self.X), projection=cam.projection,
+                           K=cam.K, X_WC=self.X.copy(), X_WE=self.X.copy(), renderer="fake")
+
+
+# pick, place, pick again, place again: the gripper closes at keyframes 2 and 6, opens at 4 and 8
+TWO_PICKS = ["context", "keyframe", "-z", "keyframe", "gripper", "keyframe", "+x", "keyframe",
+             "gripper", "keyframe", "+z", "keyframe", "-z", "gripper", "keyframe", "+x", "keyframe",
+             "gripper", "keyframe"]
+
+
+def test_auto_stage_captures_a_context_right_after_each_gripper_change():
+    arm = CameraArm()
+    recorder = rec.Recorder(arm, translate_step=0.05, auto_stage=True)
+    for line in TWO_PICKS:
+        rec.perform(recorder, line)
+    demo = recorder.finish("two-picks", "lego")
+    assert demo.gripper.tolist() == [0, 0, 1, 1, 0, 0, 1, 1, 0]
+    # the release at the last keyframe captured a context for a stage with nothing in it
+    assert [s.start for s in recorder.stages] == [0, 3, 5, 7, 9]
+    assert [s.start for s in demo.stages] == [0, 3, 5, 7] == list(split_stages(demo.keyframes).starts)
+    # each context was taken after its keyframe was saved, with the gripper already changed,
+    # and before the arm moved on; it is the view from that keyframe's pose
+    captures = [i for i, call in enumerate(arm.calls) if call[0] == "capture"]
+    assert [arm.calls[i][1] for i in captures] == [False, True, False, True, False]
+    assert [arm.calls[i - 1][0] for i in captures[1:]] == ["close", "open", "close", "open"]
+    assert all(arm.calls[i + 1][0] == "move" for i in captures[:-1])
+    for stage in demo.stages[1:]:
+        np.testing.assert_allclose(stage.context.X_WE, demo.poses[stage.start - 1], atol=1e-12)
+    assert [int(s.context.rgb[0, 0, 0]) for s in demo.stages] == [0, 1, 2, 3]
+    assert [a for a in demo.meta.extra["actions"] if a["do"] == "stage_at_gripper"] == [
+        {"do": "stage_at_gripper", "start": k} for k in (3, 5, 7, 9)]
+
+
+def test_auto_stage_is_off_by_default():
+    arm = CameraArm()
+    recorder = rec.Recorder(arm, translate_step=0.05)
+    assert recorder.auto_stage is False
+    for line in TWO_PICKS:
+        rec.perform(recorder, line)
+    demo = recorder.finish("two-picks", "lego")
+    assert len(demo.stages) == 1 and sum(call[0] == "capture" for call in arm.calls) == 1
+    rec.perform(recorder, "auto-stage on")
+    assert recorder.auto_stage
+    rec.perform(recorder, "auto-stage off")
+    assert not recorder.auto_stage
+    with pytest.raises(ValueError, match="'on' or 'off'"):
+        rec.perform(recorder, "auto-stage maybe")
+
+
+def test_a_stage_cut_by_hand():
+    arm = CameraArm()
+    recorder = rec.Recorder(arm, translate_step=0.05)
+    recorder.capture_context()
+    with pytest.raises(rec.RecorderError, match="capture_context"):
+        recorder.cut_stage()  # before the first keyframe the context is stage 0's
+    rec.perform(recorder, "keyframe")
+    rec.perform(recorder, "-z")
+    rec.perform(recorder, "keyframe")
+    rec.perform(recorder, "+z*2")  # up, to see the next object whole
+    first = recorder.press("cut")
+    assert "stage 1 context captured" in recorder.message and "starts at keyframe 2" in recorder.message
+    # where the arm is now, 10 cm above keyframe 1, not a keyframe's pose
+    np.testing.assert_allclose(first.X_WE[2, 3], recorder.keyframes[1][0][2, 3] + 0.1, atol=1e-12)
+    again = recorder.cut_stage()  # cutting again captures the context again
+    assert "captured again" in recorder.message and len(recorder.stages) == 2
+    assert recorder.stages[1].context is again
+    rec.perform(recorder, "keyframe")
+    rec.perform(recorder, "keyframe")
+    demo = recorder.finish("cut", "lego")
+    assert [s.start for s in demo.stages] == [0, 2] and demo.stages[1].context is again
+    cut = np.zeros(len(demo), bool)
+    cut[2] = True
+    assert split_stages(demo.keyframes, cut=cut, at_gripper=False).starts == (0, 2)
+    assert list(demo.stage_range(1)) == [2, 3]
+
+
+def test_dropping_the_keyframe_a_stage_began_after_drops_the_stage():
+    arm = CameraArm()
+    recorder = rec.Recorder(arm, translate_step=0.05, auto_stage=True)
+    for line in ("context", "keyframe", "gripper", "keyframe"):
+        rec.perform(recorder, line)
+    assert [s.start for s in recorder.stages] == [0, 2]
+    assert recorder.drop_keyframe() and "stage that began after it is gone" in recorder.message
+    assert [s.start for s in recorder.stages] == [0]
+    recorder.keyframe()  # the drop took the arm back to keyframe 0, gripper open: no change
+    assert [s.start for s in recorder.stages] == [0]
+    recorder.cut_stage()
+    demo = recorder.finish("after-cut", "lego")  # cut after the last keyframe: left out
+    assert len(recorder.stages) == 2 and len(demo.stages) == 1
+
+
 # -- the recorder ------------------------------------------------------------------------------
 
 def test_finish_refuses_without_context_or_keyframes(recorder):
@@ -112,8 +216,25 @@ def test_finish_refuses_without_context_or_keyframes(recorder):
 def test_context_only_before_the_first_keyframe(recorder):
     recorder.capture_context()
     recorder.keyframe()
-    with pytest.raises(rec.RecorderError, match="before the first keyframe"):
+    with pytest.raises(rec.RecorderError, match="before the first keyframe.*cut_stage"):
         recorder.capture_context()
+
+
+def test_stages_on_the_simulator_are_captured_and_saved(world, tmp_path):
+    recorder = rec.Recorder(world, translate_step=0.04)
+    for line in ("auto-stage on", "context", "-z*2", "keyframe", "gripper", "keyframe", "+z*2",
+                 "keyframe", "+x", "keyframe"):
+        rec.perform(recorder, line)
+    demo = recorder.finish("lift-and-look", "lego")
+    assert demo.gripper.tolist() == [0, 1, 1, 1] and [s.start for s in demo.stages] == [0, 2]
+    stage = demo.stages[1]
+    # taken at the grasp, fingers closed, before the lift: 8 cm lower than the first context
+    np.testing.assert_allclose(stage.context.X_WE[:3, 3], demo.poses[1][:3, 3], atol=1e-3)
+    assert demo.context.X_WE[2, 3] - stage.context.X_WE[2, 3] == pytest.approx(0.08, abs=1e-3)
+    assert stage.context.rgb.shape == (64, 64, 3) and not np.array_equal(stage.context.rgb, demo.context.rgb)
+    assert stage.context.segmentation is not None
+    back = load(save(demo, tmp_path / "lift-and-look"))
+    assert back == demo and (tmp_path / "lift-and-look" / "context-1.npz").is_file()
 
 
 def test_jogs_add_up_and_keyframes_record_pose_and_gripper(recorder, world):
