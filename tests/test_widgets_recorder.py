@@ -32,8 +32,11 @@ def panel(world, tmp_path):
 def test_panel_has_its_buttons_views_and_recorder(panel):
     assert isinstance(panel, widgets.VBox)
     for name in ("+x", "-x", "+y", "-y", "+z", "-z", "+yaw", "-yaw", "gripper", "context",
-                 "keyframe", "undo", "save"):
+                 "keyframe", "undo", "cut", "save"):
         assert isinstance(panel.buttons[name], widgets.Button)
+    assert panel.buttons["cut"].description == "cut stage here"
+    assert isinstance(panel.auto_stage, widgets.Checkbox) and panel.auto_stage.value is False
+    assert panel.auto_stage.description == "auto stage at gripper change"
     assert set(panel.sliders) == {"step_cm", "turn_deg"}
     assert panel.task == "lego" and panel.recorder.keyframes == []
     for image in panel.images.values():
@@ -85,3 +88,40 @@ def test_undo_and_unreachable_are_reported(panel, world):
     assert "out of reach" in panel.status.value
     panel.buttons["context"].click()  # after a keyframe: refused, said in the status line
     assert "before the first keyframe" in panel.status.value
+
+
+def test_stages_by_checkbox_and_by_cut_are_saved(panel, tmp_path):
+    panel.buttons["cut"].click()  # before any keyframe: reported, not raised
+    assert "nothing to cut yet" in panel.status.value
+    panel.auto_stage.value = True
+    assert panel.recorder.auto_stage and "each gripper change" in panel.status.value
+    panel.buttons["context"].click()
+    panel.buttons["-z"].click()
+    panel.buttons["keyframe"].click()
+    panel.buttons["gripper"].click()
+    panel.buttons["keyframe"].click()  # the gripper closed: stage 1 starts at the next keyframe
+    assert "2 stage(s)" in panel.status.value and "starts at keyframe 2" in panel.status.value
+    panel.buttons["+z"].click()
+    panel.buttons["keyframe"].click()
+    panel.buttons["+x"].click()
+    panel.buttons["cut"].click()  # by hand: stage 2 starts at keyframe 3
+    assert "3 stage(s)" in panel.status.value
+    panel.buttons["keyframe"].click()
+    panel.auto_stage.value = False
+    panel.buttons["gripper"].click()
+    panel.buttons["keyframe"].click()  # the gripper opened, auto off: no stage
+    assert not panel.recorder.auto_stage and "3 stage(s)" in panel.status.value
+    panel.name.value = "staged"
+    panel.buttons["save"].click()
+    assert panel.saved == tmp_path / "staged" and "3 stage(s)" in panel.status.value
+    demo = load(panel.saved)
+    assert [s.start for s in demo.stages] == [0, 2, 3] and demo.gripper.tolist() == [0, 1, 1, 1, 0]
+    assert (panel.saved / "context-2.png").is_file()
+
+
+def test_the_box_can_start_ticked(world, tmp_path):
+    from litebot.widgets import recorder_panel
+
+    panel = recorder_panel(world, out_dir=tmp_path, auto_stage=True)
+    assert panel.auto_stage.value is True and panel.recorder.auto_stage is True
+    assert "auto at gripper change" in panel.status.value

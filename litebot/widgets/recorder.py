@@ -1,4 +1,5 @@
-"""The recorder panel: jog the arm with buttons, save keyframes, save the demonstration (thesis 3.1.2).
+"""The recorder panel: jog the arm with buttons, save keyframes, cut stages, save the demonstration
+(thesis 3.1.2, 5.1).
 
 Every button calls one :meth:`litebot.record.Recorder.press`, the plain callback, so what the
 panel does can be done, and tested, without a browser; the panel only adds the pictures.
@@ -66,13 +67,18 @@ def shoulder_preview(world, keyframes=(), size=SHOULDER_SIZE) -> np.ndarray:
 
 
 def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: float = 0.02,
-                   rotate_step_deg: float = 15.0):
+                   rotate_step_deg: float = 15.0, auto_stage: bool = False):
     """Buttons to jog the arm and record a demonstration, with live wrist and shoulder views.
 
     Press "context" first (the wrist image Sigma, thesis 3.2.4), then jog (+/- x, y, z in world
     coordinates, +/- yaw about the vertical), toggle the gripper and press "keyframe" at each
     pose of the task; "undo" takes the arm back to the last keyframe, "drop" forgets it. "save
     as" writes the demonstration to ``out_dir / <name>``.
+
+    For a multi-stage task (thesis 5.1), "cut stage here" captures the next stage's context at
+    the current pose (the next keyframe starts that stage), and the "auto stage at gripper
+    change" box, off by default (see :class:`~litebot.record.Recorder`'s ``auto_stage``), does
+    so whenever a saved keyframe changes the gripper.
 
     Parameters
     ----------
@@ -85,13 +91,16 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         Initial translation step, metres (the slider is in centimetres).
     rotate_step_deg : float
         Initial yaw step, degrees.
+    auto_stage : bool
+        Initial state of the "auto stage at gripper change" box.
 
     Returns
     -------
     ipywidgets.VBox
         Not displayed. ``panel.recorder`` is the :class:`~litebot.record.Recorder`;
         ``panel.buttons`` maps each name of ``Recorder.BUTTONS`` and ``"save"`` to its Button;
-        ``panel.sliders`` holds ``"step_cm"`` and ``"turn_deg"``; ``panel.name`` is the text box;
+        ``panel.sliders`` holds ``"step_cm"`` and ``"turn_deg"``; ``panel.auto_stage`` is the
+        Checkbox that sets ``recorder.auto_stage``; ``panel.name`` is the text box;
         ``panel.status`` the message line; ``panel.images`` the ``"wrist"`` and ``"shoulder"``
         Image widgets; ``panel.saved`` the path of the last save (or None).
     """
@@ -100,9 +109,12 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
     if task is None:
         trial = getattr(world, "trial", None)
         task = trial.task if trial is not None else "demo"
-    recorder = Recorder(world, translate_step=translate_step, rotate_step=np.radians(rotate_step_deg))
+    recorder = Recorder(world, translate_step=translate_step, rotate_step=np.radians(rotate_step_deg),
+                        auto_stage=auto_stage)
     buttons = _recorder_buttons(widgets)
     sliders = _recorder_sliders(widgets, translate_step, rotate_step_deg)
+    auto_stage = widgets.Checkbox(value=recorder.auto_stage, description="auto stage at gripper change",
+                                  indent=False)
     name = widgets.Text(value=f"my-{task}", description="name", layout=widgets.Layout(width="220px"))
     status = widgets.HTML()
     images = {"wrist": widgets.Image(format="png", width=WRIST_PX, height=WRIST_PX),
@@ -114,7 +126,9 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         images["shoulder"].value = _png(shoulder_preview(world, recorder.keyframes))
         status.value = (f"<b>{len(recorder.keyframes)} keyframe(s)</b>, gripper "
                         f"{'closed' if recorder.gripper else 'open'}, context "
-                        f"{'captured' if recorder.context is not None else '<i>not captured</i>'}"
+                        f"{'captured' if recorder.context is not None else '<i>not captured</i>'}, "
+                        f"{len(recorder.stages)} stage(s)"
+                        f"{' (auto at gripper change)' if recorder.auto_stage else ''}"
                         f"<br>{recorder.message}")
 
     def on_press(button_name):
@@ -134,19 +148,27 @@ def recorder_panel(world, task: str | None = None, out_dir=".", translate_step: 
         try:
             demo = recorder.finish(name.value.strip(), task)
             panel.saved = save(demo, Path(out_dir) / demo.name)
-            recorder.message = f"saved {len(demo)} keyframes to {panel.saved}"
+            recorder.message = f"saved {len(demo)} keyframes in {len(demo.stages)} stage(s) to {panel.saved}"
         except Exception as e:
             recorder.message = f"not saved: {e}"
+        refresh()
+
+    def on_auto_stage(change):
+        recorder.auto_stage = bool(change["new"])
+        recorder.message = ("a new stage will start at each gripper change" if recorder.auto_stage
+                            else "stages start only where you cut them")
         refresh()
 
     for button_name in Recorder.BUTTONS:
         buttons[button_name].on_click(on_press(button_name))
     buttons["save"].on_click(on_save)
+    auto_stage.observe(on_auto_stage, names="value")
 
-    panel = _recorder_layout(widgets, buttons, sliders, name, status, images)
+    panel = _recorder_layout(widgets, buttons, sliders, auto_stage, name, status, images)
     panel.recorder = recorder
     panel.buttons = buttons
     panel.sliders = sliders
+    panel.auto_stage = auto_stage
     panel.name = name
     panel.status = status
     panel.images = images
@@ -162,10 +184,11 @@ _JOG_WIDTH = "64px"
 def _recorder_buttons(widgets) -> dict:
     """A Button for each name of ``Recorder.BUTTONS`` and ``"save"``."""
     labels = {"gripper": "gripper", "context": "context", "keyframe": "keyframe", "undo": "undo",
-              "drop": "drop kf"}
+              "drop": "drop kf", "cut": "cut stage here"}
+    widths = {"cut": "130px"}
     buttons = {name: widgets.Button(description=labels.get(name, name),
-                                    layout=widgets.Layout(width=_JOG_WIDTH if name not in labels
-                                                          else "90px"))
+                                    layout=widgets.Layout(width=widths.get(
+                                        name, _JOG_WIDTH if name not in labels else "90px")))
                for name in Recorder.BUTTONS}
     buttons["save"] = widgets.Button(description="save as", button_style="success")
     buttons["keyframe"].button_style = "primary"
@@ -187,7 +210,7 @@ def _recorder_sliders(widgets, translate_step: float, rotate_step_deg: float) ->
     return sliders
 
 
-def _recorder_layout(widgets, buttons: dict, sliders: dict, name, status, images: dict):
+def _recorder_layout(widgets, buttons: dict, sliders: dict, auto_stage, name, status, images: dict):
     """The panel's boxes: the jog pad and controls on the left, the two views on the right."""
     b = buttons
     pad = widgets.Label(layout=widgets.Layout(width=_JOG_WIDTH))
@@ -202,6 +225,7 @@ def _recorder_layout(widgets, buttons: dict, sliders: dict, name, status, images
         sliders["step_cm"], sliders["turn_deg"],
         widgets.HBox([b["context"], b["gripper"]]),
         widgets.HBox([b["keyframe"], b["undo"], b["drop"]]),
+        widgets.HBox([b["cut"], auto_stage]),
         widgets.HBox([name, b["save"]]),
     ])
     views = widgets.VBox([widgets.HBox([images["wrist"], images["shoulder"]]), status])
