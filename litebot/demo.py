@@ -281,7 +281,7 @@ def check_stage_starts(starts, n_keyframes: int) -> Tuple[int, ...]:
 
 @dataclass(frozen=True)
 class StageSplit:
-    """Where the stages of a trajectory begin, and why.
+    """Where the stages of a trajectory begin, and why (:func:`split_stages`).
 
     Attributes
     ----------
@@ -458,10 +458,10 @@ class Demonstration:
     context : Observation
         ``Sigma``: the wrist capture taken just before the first keyframe; the first stage's.
     meta : DemoMeta
-    stages : tuple of Stage
-        Each stage's first keyframe and context, in order (thesis 5.1). Left out, it is the one
-        stage ``(Stage(0, context),)``; given, ``stages[0].context`` must be ``context`` and the
-        starts must pass :func:`check_stage_starts`.
+    later_stages : tuple of Stage
+        The stages after the first, in order (thesis 5.1); empty for a single-stage task. With
+        stage 0 their starts must pass :func:`check_stage_starts`. :attr:`stages` is all of them.
+        Stage 0 is not stored twice, so ``dataclasses.replace(demo, context=...)`` changes it.
 
     Notes
     -----
@@ -473,7 +473,7 @@ class Demonstration:
     keyframes: np.ndarray
     context: Observation
     meta: DemoMeta
-    stages: Tuple[Stage, ...] = ()
+    later_stages: Tuple[Stage, ...] = ()
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "/" in self.name or self.name.startswith("."):
@@ -481,31 +481,20 @@ class Demonstration:
         if not isinstance(self.task, str) or not self.task:
             raise ValueError(f"task must be a non-empty string, got {self.task!r}")
         object.__setattr__(self, "keyframes", check_keyframes(self.keyframes))
-        object.__setattr__(self, "stages", self._checked_stages())
-
-    def _checked_stages(self) -> Tuple[Stage, ...]:
-        if not self.stages:
-            return (Stage(0, self.context),)
-        stages = tuple(self.stages)
-        if not all(isinstance(s, Stage) for s in stages):
-            raise TypeError("stages must be Stage(start, context) objects")
-        check_stage_starts([s.start for s in stages], len(self.keyframes))
-        if stages[0].context is not self.context:
-            raise StageError(0, "stages[0].context must be the demonstration's context; pass "
-                             "context=stages[0].context")
-        return stages
+        later = tuple(self.later_stages)
+        if not all(isinstance(s, Stage) for s in later):
+            raise TypeError("later_stages must be Stage(start, context) objects")
+        check_stage_starts([0] + [s.start for s in later], len(self.keyframes))
+        object.__setattr__(self, "later_stages", later)
 
     @classmethod
     def from_poses(cls, name: str, task: str, X_WE, gripper, context: Observation,
                    meta: Optional[DemoMeta] = None, notes: str = "", extra: Optional[dict] = None,
-                   stages: Sequence[Stage] = ()):
-        """Build from poses (K, 4, 4) and gripper states (K,); metadata from the context.
-
-        ``stages``, when given, starts with ``Stage(0, context)`` (see :attr:`stages`).
-        """
+                   later_stages: Sequence[Stage] = ()):
+        """Build from poses (K, 4, 4) and gripper states (K,); metadata from the context."""
         if meta is None:
             meta = make_meta(context, notes=notes, extra=extra)
-        return cls(name, task, poses_to_keyframes(X_WE, gripper), context, meta, tuple(stages))
+        return cls(name, task, poses_to_keyframes(X_WE, gripper), context, meta, tuple(later_stages))
 
     def __len__(self) -> int:
         return int(self.keyframes.shape[0])
@@ -531,6 +520,11 @@ class Demonstration:
     def view(self) -> np.ndarray:
         """The context's view matrix V, the thesis's stored extrinsics (3.2.4)."""
         return self.context.view
+
+    @property
+    def stages(self) -> Tuple[Stage, ...]:
+        """Every stage, ``(Stage(0, context),) + later_stages`` (thesis 5.1)."""
+        return (Stage(0, self.context),) + self.later_stages
 
     def stage_range(self, stage: int) -> range:
         """The keyframe indices of stage ``stage``: from its start to the next stage's.
@@ -620,7 +614,7 @@ def _context_json(c: Observation, stage: int) -> dict:
 def _to_json(demo: Demonstration) -> dict:
     m = demo.meta
     later = [{"start": s.start, "context": _context_json(s.context, i)}
-             for i, s in enumerate(demo.stages) if i > 0]
+             for i, s in enumerate(demo.later_stages, start=1)]
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -1020,10 +1014,10 @@ def load(folder) -> Demonstration:
         _check_same_camera(jpath, fields.where, fields.size, fields.renderer, first, "stage 0's")
 
     context = _load_context(first, folder, 0)
-    stages = (Stage(0, context),) + tuple(Stage(start, _load_context(fields, folder, i))
-                                          for i, (start, fields) in enumerate(later, start=1))
+    later_stages = tuple(Stage(start, _load_context(fields, folder, i))
+                         for i, (start, fields) in enumerate(later, start=1))
     try:
-        return Demonstration(name, task, keyframes, context, meta, stages)
+        return Demonstration(name, task, keyframes, context, meta, later_stages)
     except ValueError as e:
         raise DemoFormatError(jpath, "name", str(e)) from None
 

@@ -403,9 +403,9 @@ class Recorder:
         gripper = np.array([g for _, g in self.keyframes])
         extra = {**(extra or {}), "actions": list(self.actions)}
         meta = make_meta(self.context, notes=notes, extra=extra)
-        stages = [s for s in self.stages if s.start < len(self.keyframes)]
+        later = [s for s in self.later_stages if s.start < len(self.keyframes)]
         return Demonstration.from_poses(name, task, poses, gripper, self.context, meta=meta,
-                                        stages=stages)
+                                        later_stages=later)
 
 
 # -- replay ----------------------------------------------------------------------------------

@@ -5,6 +5,7 @@ multi-stage demonstration (thesis 5.1): where they split, their files, format ve
 import json
 import os
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +48,10 @@ def make_demo(name="lego", size=16, seed=0, segmentation=True, K=3, gripper=None
                 for i in range(len(starts))]
     poses = np.stack([_down([0.5, 0.0, 0.6 - 0.05 * k], yaw=0.3 * k) for k in range(K)])
     gripper = [0] * (K - 1) + [1] if gripper is None else gripper
-    stages = [dm.Stage(s, c) for s, c in zip(starts, contexts)] if len(starts) > 1 else ()
+    later = [dm.Stage(s, c) for s, c in zip(starts[1:], contexts[1:])]
     return dm.Demonstration.from_poses(name, "lego", poses, gripper, contexts[0], notes="a test",
                                        extra={"actions": [{"do": "keyframe"}], "tuple": (1, 2)},
-                                       stages=stages)
+                                       later_stages=later)
 
 
 @pytest.fixture
@@ -387,12 +388,23 @@ def test_a_demonstration_checks_its_stages():
         make_demo(K=6, starts=(0, 3, 3))
     with pytest.raises(dm.StageError, match="only 6 keyframes"):
         make_demo(K=6, starts=(0, 6))
-    with pytest.raises(dm.StageError, match="context=stages"):
-        dm.Demonstration(demo.name, demo.task, demo.keyframes, make_context(seed=5), demo.meta,
-                         demo.stages)
+    with pytest.raises(dm.StageError, match="not after stage 0"):
+        make_demo(K=6, starts=(0, 0))
+    with pytest.raises(dm.StageError, match="only 2 keyframes"):
+        replace(demo, keyframes=demo.keyframes[:2])  # stage 1 would start past the end
     single = make_demo()
     assert len(single.stages) == 1 and single.stages[0].context is single.context
     assert list(single.stage_range(0)) == [0, 1, 2]
+
+
+def test_replacing_the_context_replaces_stage_0s_and_keeps_the_rest():
+    # the idiom callers use to give a demonstration a re-recorded context (tests/test_retrieval.py)
+    demo = make_demo(K=6, starts=(0, 3, 5))
+    new = make_context(seed=7)
+    changed = replace(demo, context=new)
+    assert changed.stages[0].context is new and changed.context is new
+    assert [s.start for s in changed.stages] == [0, 3, 5]
+    assert changed.stages[1].context is demo.stages[1].context
 
 
 def test_demos_equal_compares_the_stages():
@@ -400,8 +412,7 @@ def test_demos_equal_compares_the_stages():
     assert a == make_demo(K=6, starts=(0, 3))
     assert a != make_demo(K=6, starts=(0, 4))
     assert a != make_demo(K=6)
-    changed = dm.Demonstration(a.name, a.task, a.keyframes, a.context, a.meta,
-                               (a.stages[0], dm.Stage(3, make_context(seed=99))))
+    changed = replace(a, later_stages=(dm.Stage(3, make_context(seed=99)),))
     assert changed != a  # only stage 1's context differs
 
 
@@ -521,8 +532,7 @@ def test_every_stage_corruption_is_named(tmp_path, corruption):
 
 def test_saving_stages_from_different_cameras_is_refused(tmp_path):
     demo = make_demo(K=4)
-    mixed = dm.Demonstration(demo.name, demo.task, demo.keyframes, demo.context, demo.meta,
-                             (demo.stages[0], dm.Stage(2, make_context(size=8))))
+    mixed = replace(demo, later_stages=(dm.Stage(2, make_context(size=8)),))
     with pytest.raises(ValueError, match="same camera"):
         dm.save(mixed, tmp_path / "mixed")
     assert list(tmp_path.iterdir()) == []
