@@ -18,6 +18,14 @@
    one refused ends the run with status ``"unreachable"`` and nothing of the trajectory moves.
 5. *Execute* them through the robot protocol (Algorithm 2 lines 12-14).
 
+A demonstration of several stages (thesis 5.1: a context captured at each gripper change, or
+where the demonstrator cut) runs steps 2-5 once a stage (:meth:`LiteBot._run_stage`): stage 1
+as above, up to its last keyframe; then to the next stage's context pose, one look to check the
+view (:func:`litebot.stages.check_view`: a held object hiding it, or nothing in it, ends the run
+with a named status), aligned to that stage's context with the held object's pixels left out,
+and its keyframes, from the one where the last stage stopped, moved by its own offset. Each
+stage is reported in :attr:`RunResult.stages`.
+
 Everything crosses the :class:`litebot.robot.Robot` protocol; nothing here reads ground truth.
 Failures a user can cause are reported in the :class:`RunResult` (``status``, ``message``) rather
 than raised: nothing in view, an unreachable keyframe. Configuration errors (an empty corpus, one
@@ -41,12 +49,13 @@ from .demo import Corpus, keyframes_to_poses
 from .estimate import THESIS, EstimateConfig, prepare_demo
 from .jsonio import to_jsonable
 from .robot import MoveRefused, Observation, Robot, check_reach
+from .stages import VIEW_STATUSES, StageRun, check_view
 from .transfer import METHODS as TRANSFER_METHODS
 from .transfer import transfer
 
 RETRIEVAL_METHODS = ("classical", "dino", "fixed")
 LOOK_HEIGHT = 0.7  # metres: end-effector height of the default look pose
-STATUSES = ("executed", "align_failed", "unreachable", "execute_failed")
+STATUSES = ("executed", "align_failed", "unreachable", "execute_failed") + VIEW_STATUSES
 
 
 class ConfigError(ValueError):
@@ -99,6 +108,15 @@ class Config:
         Interpolation waypoints between keyframes when executing (thesis 3.1.2: 200).
     on_mismatch : {"refuse", "warn"}
         What to do with a corpus recorded with another renderer or image size.
+    realign_stages : bool
+        A demonstration of several stages (thesis 5.1) is aligned again to each stage's
+        context before its keyframes run; False moves the whole trajectory by the first
+        stage's offset (the single-stage way: a second object that moved on its own is missed).
+    held_depth_m : float
+        After the gripper closed, wrist pixels nearer than this are the held object (metres):
+        left out of a later stage's estimate (``EstimateConfig.min_depth_m``) and measured by its
+        view check (:func:`litebot.stages.check_view`). The Panda's fingertips are 7.5 cm in
+        front of the wrist camera, the table at least 0.2 m below it at the start poses.
     """
 
     name: str = "default"
@@ -114,6 +132,8 @@ class Config:
     image_size: int = 512
     replay_steps: int = 100
     on_mismatch: str = "refuse"
+    realign_stages: bool = True
+    held_depth_m: float = 0.15
 
     def __post_init__(self):
         if self.transfer not in TRANSFER_METHODS:
@@ -267,7 +287,10 @@ class RunResult:
 
     Attributes
     ----------
-    status : {"executed", "align_failed", "unreachable", "execute_failed"}
+    status : {"executed", "align_failed", "unreachable", "execute_failed", "view_blocked",
+              "view_empty"}
+        The last stage's: the view statuses end a later stage whose first look showed nothing
+        to align to (:func:`litebot.stages.check_view`).
     message : str
     demo : str or None
         The demonstration followed.
@@ -282,12 +305,18 @@ class RunResult:
     timings : dict of str -> float
         Seconds: look, retrieval, confirm (the second looks), to_start, align, transfer,
         execute, total; ``align_seconds`` is
-        from the live capture to aligned.
+        from the live capture to aligned. A later stage's as ``stage2_to_stage``,
+        ``stage2_view``, ``stage2_align``, ... (counted from 1).
     config : Config
     look : Observation or None
         The look capture (for figures).
     reach : ReachCheck or None
-        The keyframes' reachability check (None when the run stopped before it).
+        The keyframes' reachability check (None when the run stopped before it): the last
+        stage's that ran one.
+    stages : tuple of StageRun
+        Each stage the run reached (:class:`litebot.stages.StageRun`): its iterations, error,
+        offset and outcome. One for a single-stage demonstration; ``align`` and ``offset`` above
+        are the first's, ``trajectory`` and ``execution`` those of every stage run.
     """
 
     status: str
@@ -302,6 +331,7 @@ class RunResult:
     config: Config
     look: Optional[Observation] = field(default=None, repr=False)
     reach: Optional[ReachCheck] = None
+    stages: tuple = ()
 
     def __bool__(self) -> bool:
         return self.status == "executed"
@@ -318,6 +348,7 @@ class RunResult:
             "offset": self.offset, "trajectory": self.trajectory,
             "execution": None if self.execution is None else dataclasses.asdict(self.execution),
             "reach": None if self.reach is None else self.reach.to_json(),
+            "stages": [stage.to_json() for stage in self.stages],
             "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
             "config": self.config.to_json()})
 
@@ -376,11 +407,15 @@ class LiteBot:
         self.config = config
         self._features = {}
 
-    def features(self, name: str):
-        """The demonstration's side of the estimate, computed once (3.7)."""
-        if name not in self._features:
-            self._features[name] = prepare_demo(self.demos[name].context, self.config.estimate)
-        return self._features[name]
+    def features(self, name: str, stage: int = 0, held: bool = False):
+        """The demonstration's side of the estimate for one of its stages, computed once (3.7;
+        a later stage's with the held object left out, :meth:`stage_estimate`)."""
+        key = (name, stage, held)
+        if key not in self._features:
+            demo = self.demos[name]
+            context = demo.stages[stage].context if stage else demo.context
+            self._features[key] = prepare_demo(context, self.stage_estimate(stage, held))
+        return self._features[key]
 
     def choose(self, live: Optional[Observation], demo: Optional[str] = None,
                task: Optional[str] = None):
@@ -516,8 +551,11 @@ class LiteBot:
             ``status`` "executed" when every keyframe was reached; "align_failed" when nothing
             could be estimated (e.g. an empty table); "unreachable" when the reachability query
             refused a transferred keyframe (nothing of the trajectory executed: ``reach`` names
-            it); "execute_failed" when the robot refused a keyframe while executing. Whether the
-            task succeeded is for the caller (the simulator) to check.
+            it); "execute_failed" when the robot refused a keyframe while executing;
+            "view_blocked" / "view_empty" when a later stage's look showed nothing to align to.
+            For a demonstration of several stages these are the stage's that ended the run
+            (``stages`` has each). Whether the task succeeded is for the caller (the simulator)
+            to check.
 
         Raises
         ------
@@ -541,47 +579,114 @@ class LiteBot:
             ranking = self.confirm(robot, ranking)
             timings["confirm"] = time.perf_counter() - t0
         chosen = self.demos[ranking.best]
-        features = self.features(chosen.name)
         base = dict(demo=chosen.name, ranking=ranking, config=cfg, look=look)
+        notes = [f"followed {chosen.name!r}"] + ([ranking.message] if ranking.message else [])
+        runs = []
+        for i, (a, b) in enumerate(self.stage_ranges(chosen)):
+            runs.append(self._run_stage(robot, chosen, i, (a, b), timings))
+            if not runs[-1]:
+                break
+        timings["total"] = time.perf_counter() - t_run
+        return _run_result(runs, notes, timings, base)
 
-        t0 = time.perf_counter()
-        robot.move_to(chosen.context.X_WE)
-        timings["to_start"] = time.perf_counter() - t0
+    def stage_ranges(self, demo) -> list:
+        """The keyframe ranges ``(start, stop)`` the run aligns for: each stage's of a
+        multi-stage ``demo`` (thesis 5.1), or all its keyframes at once for a single stage or
+        with ``config.realign_stages`` off."""
+        n = len(demo.keyframes)
+        stages = getattr(demo, "stages", ())
+        if len(stages) <= 1 or not self.config.realign_stages:
+            return [(0, n)]
+        return [(r.start, r.stop) for r in map(demo.stage_range, range(len(stages)))]
+
+    def stage_estimate(self, i: int, held: bool) -> EstimateConfig:
+        """The estimate's config for stage ``i``: the held object's pixels left out after a
+        grasp (``config.held_depth_m``); the config's own for the first stage."""
+        if i == 0 or not held:
+            return self.config.estimate
+        return dataclasses.replace(self.config.estimate, min_depth_m=self.config.held_depth_m)
+
+    def _run_stage(self, robot: Robot, demo, i: int, keyframes: tuple, timings: dict) -> StageRun:
+        """Stage ``i`` of ``demo``: to its context's pose, its view checked (after the first),
+        aligned, its keyframes transferred by its own offset, checked and executed. Its
+        seconds go into ``timings`` too (the first stage's under the run's own keys, e.g.
+        ``align``; the second's as ``stage2_align``, counted from 1 as the messages are)."""
+        cfg, seconds = self.config, {}
+        stage = demo.stages[i] if i else demo
+        held = bool(getattr(robot, "gripper_closed", False)) if i else False
         t0 = time.perf_counter()
         try:
-            aligned = align(robot, chosen, cfg.align, cfg.estimate, features)
-        except AlignmentFailed as e:
-            timings["align"] = time.perf_counter() - t0
-            timings["total"] = time.perf_counter() - t_run
-            return RunResult("align_failed", str(e), align=None, offset=None, trajectory=None,
-                             execution=None, timings=timings, **base)
-        timings["align"] = time.perf_counter() - t0
-        timings["align_seconds"] = aligned.align_seconds
-
+            robot.move_to(stage.context.X_WE)
+        except MoveRefused as e:
+            return self._stage_end(i, keyframes, "unreachable", f"the stage's context pose was "
+                                   f"refused: {type(e).__name__}: {e}", seconds, timings)
+        seconds["to_start" if i == 0 else "to_stage"] = time.perf_counter() - t0
+        view = None
+        if i:
+            t0 = time.perf_counter()
+            view = check_view(robot.capture(), cfg.held_depth_m if held else None)
+            seconds["view"] = time.perf_counter() - t0
+            if not view:
+                return self._stage_end(i, keyframes, view.status, view.message, seconds, timings,
+                                       view=view)
+        est_config = self.stage_estimate(i, held)
         t0 = time.perf_counter()
-        kf = transfer(chosen.keyframes, aligned.X_WE_demo, aligned.X_WE_final, cfg.transfer)
-        timings["transfer"] = time.perf_counter() - t0
-        notes = [f"followed {chosen.name!r}"]
-        if ranking.message:
-            notes.append(ranking.message)
-        notes.append(aligned.reason)
+        try:
+            aligned = align(robot, stage, cfg.align, est_config, self.features(demo.name, i, held))
+        except AlignmentFailed as e:
+            seconds["align"] = time.perf_counter() - t0
+            return self._stage_end(i, keyframes, "align_failed", str(e), seconds, timings, view=view)
+        seconds["align"] = time.perf_counter() - t0
+        seconds["align_seconds"] = aligned.align_seconds
+        t0 = time.perf_counter()
+        a, b = keyframes
+        kf = transfer(demo.keyframes[a:b], aligned.X_WE_demo, aligned.X_WE_final, cfg.transfer)
+        seconds["transfer"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         reach = check_keyframes(robot, kf)
-        timings["reach"] = time.perf_counter() - t0
+        seconds["reach"] = time.perf_counter() - t0
+        kw = dict(align=aligned, offset=aligned.offset, trajectory=kf, reach=reach, view=view)
         if not reach:
-            timings["total"] = time.perf_counter() - t_run
-            return RunResult("unreachable", "; ".join(notes + [reach.message]), align=aligned,
-                             offset=aligned.offset, trajectory=kf, execution=None,
-                             timings=timings, reach=reach, **base)
+            return self._stage_end(i, keyframes, "unreachable", "; ".join(
+                [aligned.reason, reach.message]), seconds, timings, **kw)
         t0 = time.perf_counter()
         execution = execute(robot, kf, cfg.replay_steps)
-        timings["execute"] = time.perf_counter() - t0
-        timings["total"] = time.perf_counter() - t_run
-        if not execution.executed:
-            notes.append(execution.error)
-        status = "executed" if execution.executed else "execute_failed"
-        return RunResult(status, "; ".join(notes), align=aligned, offset=aligned.offset,
-                         trajectory=kf, execution=execution, timings=timings, reach=reach, **base)
+        seconds["execute"] = time.perf_counter() - t0
+        notes = [aligned.reason] + ([execution.error] if not execution.executed else [])
+        return self._stage_end(i, keyframes, "executed" if execution.executed else "execute_failed",
+                               "; ".join(notes), seconds, timings, execution=execution, **kw)
+
+    @staticmethod
+    def _stage_end(i, keyframes, status, message, seconds, timings, **kw) -> StageRun:
+        timings.update({(k if i == 0 else f"stage{i + 1}_{k}"): v for k, v in seconds.items()})
+        return StageRun(i, tuple(keyframes), status, message, seconds=dict(seconds), **kw)
+
+
+def _run_result(runs: list, notes: list, timings: dict, base: dict) -> RunResult:
+    """The run's result from its stages: the last one's status; the first one's alignment and
+    offset; every stage's transferred keyframes and execution together."""
+    last = runs[-1]
+    multi = len(runs) > 1 or last.keyframes[0] != 0
+    if not multi and last.status == "align_failed":
+        message = last.message  # (as a single-stage run always said it)
+    else:
+        said = [f"stage {r.index + 1}: {r.message}" if multi else r.message for r in runs]
+        message = "; ".join(notes + said)
+    trajectories = [r.trajectory for r in runs if r.trajectory is not None]
+    executions = [r.execution for r in runs if r.execution is not None]
+    execution = None
+    if executions:
+        execution = Execution(all(e.executed for e in executions) and last.status == "executed",
+                              next((e.error for e in executions if e.error), ""),
+                              [x for e in executions for x in e.reached_errors_m],
+                              sum(e.keyframes_done for e in executions))
+        if not multi:
+            execution = executions[0]
+    reach = next((r.reach for r in reversed(runs) if r.reach is not None), None)
+    first = runs[0]
+    return RunResult(last.status, message, align=first.align, offset=first.offset,
+                     trajectory=np.concatenate(trajectories) if trajectories else None,
+                     execution=execution, timings=timings, reach=reach, stages=tuple(runs), **base)
 
 
 def check_keyframes(robot: Robot, keyframes: np.ndarray) -> ReachCheck:

@@ -229,6 +229,11 @@ class EstimateConfig:
         captures' points when it contradicts at most ``free_space_share``, at least ``[1]`` of
         its demonstration points fall in the live view, and at least ``[2]`` of those lie within
         5 mm of a live point.
+    min_depth_m : float or None
+        Pixels nearer the camera than this (metres) hold no measurement for the estimate: an
+        object held in the fingers, which moves with the wrist camera and says nothing of the
+        scene (a later stage of a multi-stage demonstration, thesis 5.1; :func:`without_near`).
+        None keeps every pixel.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
     """
@@ -284,6 +289,7 @@ class EstimateConfig:
     turn_refine: int = 12
     turn_share: float = 0.03
     slide_evidence: tuple = (0.1, 0.5, 0.3)
+    min_depth_m: float | None = None
     seed: int = 0
 
     def __post_init__(self):
@@ -638,6 +644,18 @@ def _visible(p_W: np.ndarray, obs, border: int) -> np.ndarray:
             & (uv[:, 1] >= r0 + border) & (uv[:, 1] < r1 - border))
 
 
+def without_near(obs, min_depth_m: float | None):
+    """``obs`` with its depth set to 0 (no measurement, as outside a capture's window) where it
+    is nearer than ``min_depth_m``: the held object of a later stage
+    (:attr:`EstimateConfig.min_depth_m`); ``obs`` itself when None or nothing is that near."""
+    if min_depth_m is None:
+        return obs
+    near = (obs.depth > 0) & (obs.depth < min_depth_m)
+    if not near.any():
+        return obs
+    return replace(obs, depth=np.where(near, np.float32(0.0), obs.depth).astype(obs.depth.dtype))
+
+
 def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFeatures:
     """The demonstration's foreground, keypoints and foreground points, once per demonstration.
 
@@ -656,6 +674,7 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
     """
     seconds = OrderedDict()
     fg = cloud = None
+    obs_demo = without_near(obs_demo, config.min_depth_m)
     if config.needs_foreground:
         t0 = time.perf_counter()
         fg = _foreground(obs_demo, config)
@@ -1515,6 +1534,8 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     demo = demo_features if demo_features is not None else prepare_demo(obs_demo, config)
     if not demo:
         return _fail([], demo.message)
+    obs_demo = without_near(obs_demo, config.min_depth_m)
+    obs_live = without_near(obs_live, config.min_depth_m)
     fg = _live_foreground(obs_live, config)
     if not fg:
         return _fail([fg], fg.message)

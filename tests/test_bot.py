@@ -322,3 +322,149 @@ def test_second_looks_visit_the_leaders_start_poses_the_leaders_last(corpus, mon
     bot.run(refusing)
     assert got["views"] == ["mug"] and len(refusing.captures) == 2
     assert preset("thesis").confirm_top == 1
+
+
+# -- multi-stage demonstrations (issue 15, thesis 5.1), on fake robots ---------------------------
+
+class StageArm(FakeArm):
+    """A fake arm with a wrist camera: its captures show a table 0.3 m away with a box on it,
+    or, with ``blocked``, a held object 7 cm in front of the lens over most of the image."""
+
+    def __init__(self, context, blocked=False, **kw):
+        super().__init__(**kw)
+        self.context, self.blocked, self.captures = context, blocked, 0
+        self.closed = False
+
+    @property
+    def gripper_closed(self):
+        return self.closed
+
+    def close_gripper(self):
+        super().close_gripper()
+        self.closed = True
+
+    def open_gripper(self):
+        super().open_gripper()
+        self.closed = False
+
+    def capture(self):
+        from dataclasses import replace as _replace
+        self.captures += 1
+        depth = np.full(self.context.depth.shape, 0.3, np.float32)
+        depth[200:300, 200:300] = 0.25
+        if self.blocked:
+            depth[:, :400] = 0.07
+        return _replace(self.context, depth=depth, X_WE=self.X.copy())
+
+
+def _two_stages(demo):
+    """``demo`` (four keyframes, the gripper closing at the third) cut in two after the grasp:
+    stage 1 starts at the lift, its context taken 20 cm along y of the first's."""
+    from dataclasses import replace as _replace
+
+    from litebot.demo import Stage
+    X = np.array(demo.context.X_WE, dtype=float)
+    X[1, 3] += 0.2
+    return _replace(demo, later_stages=(Stage(3, _replace(demo.context, X_WE=X)),))
+
+
+def _aligned_by_stage(monkeypatch, offsets):
+    """Alignment replaced by one that reports ``offsets[i]`` for the stage whose context pose
+    is the i-th one asked for, and records which contexts it was given."""
+    import litebot.bot as bot_module
+    from litebot.align import AlignResult
+
+    asked = []
+
+    def fake_align(robot, stage, config, estimate_config, features):
+        X = np.asarray(stage.context.X_WE, dtype=float)
+        T = offsets[len(asked)]
+        asked.append((X, estimate_config.min_depth_m))
+        return AlignResult("closed", [], T, X, T @ X, True, f"fake: stage {len(asked)}", 0.01)
+
+    monkeypatch.setattr(bot_module, "align", fake_align)
+    monkeypatch.setattr(bot_module, "prepare_demo", lambda *a, **k: None)
+    return asked
+
+
+def _shift(dx=0.0, dy=0.0):
+    T = np.eye(4)
+    T[:2, 3] = dx, dy
+    return T
+
+
+def test_each_stage_is_aligned_to_its_context_and_resumes_at_its_keyframe(corpus, monkeypatch):
+    from litebot.demo import keyframes_to_poses
+
+    demo = _two_stages(corpus["lego"])
+    corpus2 = [demo] + [d for d in corpus if d.name != "lego"]
+    T0, T1 = _shift(dx=0.01), _shift(dy=-0.03)
+    asked = _aligned_by_stage(monkeypatch, [T0, T1])
+    arm = StageArm(demo.context)
+    result = LiteBot(corpus2, preset("default")).run(arm, demo="lego")
+    assert result.status == "executed", result.message
+    poses, _ = keyframes_to_poses(demo.keyframes)
+    # to stage 0's context, its keyframes 0-2 moved by T0 (the grasp closes at 2), then to
+    # stage 1's context (holding the brick), one look, and keyframe 3 moved by T1
+    want = ([demo.context.X_WE] + [T0 @ P for P in poses[:3]] + [demo.stages[1].context.X_WE]
+            + [T1 @ poses[3]])
+    assert len(arm.moves) == len(want)
+    for got, expected in zip(arm.moves, want):
+        np.testing.assert_allclose(got, expected, atol=1e-12)
+    assert arm.captures == 1 and arm.gripper == ["open", "close", "close"]
+    # the second stage's estimate leaves the held object out; the first's keeps every pixel
+    assert [m for _, m in asked] == [None, preset("default").held_depth_m]
+    assert [s.keyframes for s in result.stages] == [(0, 3), (3, 4)]
+    np.testing.assert_allclose(result.stages[1].offset, T1)
+    np.testing.assert_allclose(result.offset, T0)
+    assert result.execution.keyframes_done == 4 and len(result.trajectory) == 4
+    data = json.loads(json.dumps(result.to_json()))
+    assert [s["status"] for s in data["stages"]] == ["executed", "executed"]
+    assert data["stages"][1]["view"]["status"] == "ok" and "stage2_align" in data["timings"]
+
+
+def test_without_realigning_the_whole_trajectory_follows_the_first_offset(corpus, monkeypatch):
+    from litebot.demo import keyframes_to_poses
+
+    demo = _two_stages(corpus["lego"])
+    T0 = _shift(dx=0.01)
+    asked = _aligned_by_stage(monkeypatch, [T0])
+    arm = StageArm(demo.context)
+    config = preset("default").replace(realign_stages=False)
+    result = LiteBot([demo], config).run(arm, demo="lego")
+    poses, _ = keyframes_to_poses(demo.keyframes)
+    assert result.status == "executed" and len(asked) == 1 and len(result.stages) == 1
+    for got, P in zip(arm.moves[1:], poses):
+        np.testing.assert_allclose(got, T0 @ P, atol=1e-12)
+
+
+def test_a_stage_whose_view_the_held_object_hides_ends_with_a_named_status(corpus, monkeypatch):
+    demo = _two_stages(corpus["lego"])
+    asked = _aligned_by_stage(monkeypatch, [np.eye(4), np.eye(4)])
+    arm = StageArm(demo.context, blocked=True)
+    result = LiteBot([demo], preset("default")).run(arm, demo="lego")
+    assert result.status == "view_blocked" and not result
+    assert "held object covers 78%" in result.message and "stage 2:" in result.message
+    # stage 1 ran; stage 2 looked once and stopped: no alignment, none of its keyframes
+    assert len(asked) == 1 and [s.status for s in result.stages] == ["executed", "view_blocked"]
+    assert result.execution.keyframes_done == 3 and not result.execution.executed
+    np.testing.assert_allclose(arm.moves[-1], demo.stages[1].context.X_WE)
+
+
+def test_check_view_names_a_blocked_an_empty_and_a_clear_view(corpus):
+    from dataclasses import replace as _replace
+
+    from litebot.stages import check_view
+
+    obs = corpus["lego"].context
+    assert check_view(obs), check_view(obs).message  # the context: the brick on the table
+    held = obs.depth.copy()
+    held[:, : int(0.6 * held.shape[1])] = 0.07
+    assert check_view(_replace(obs, depth=held)).status == "view_blocked"
+    free = check_view(_replace(obs, depth=held), held_depth_m=None)  # nothing held: no blocking
+    assert free.status != "view_blocked" and free.near_share == 0.0
+    table = np.full_like(obs.depth, 0.3)
+    assert check_view(_replace(obs, depth=table)).status == "view_empty"  # only the table
+    far = np.full_like(obs.depth, obs.far)
+    v = check_view(_replace(obs, depth=far))
+    assert v.status == "view_empty" and "has depth beyond the held object" in v.message

@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "litebot"
 
 MATHS = {"rotations", "camera", "kabsch", "icp", "metrics", "noise", "resources", "jsonio"}
 PIPELINE = {"robot", "keypoints", "matching", "foreground", "lifting", "estimate", "align",
-            "transfer", "retrieval", "vit", "bot"}
+            "transfer", "retrieval", "vit", "stages", "bot"}
 DATA = {"demo", "scenes", "record"}
 EVALUATION = {"evaluate", "report"}
 SIM, FACES = {"sim"}, {"viz", "widgets", "cli"}
