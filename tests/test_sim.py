@@ -344,3 +344,22 @@ def test_a_windowed_capture_is_the_crop_of_the_whole_one(renderer):
     assert not part.depth[outside].any() and not part.rgb[outside].any()
     assert np.all(part.segmentation[outside] == -1)
     np.testing.assert_array_equal(part.K, whole.K)
+
+
+def test_the_camera_can_be_mounted_further_up_the_wrist():
+    """camera_up_m moves the wrist camera away from the fingertips along the hand's axis, and
+    start_pose still centres the table point in its view."""
+    from litebot.sim.world import camera_mount
+
+    with World(image_size=64, renderer="tiny", camera_up_m=0.05) as up:
+        X = start_pose([0.5, 0.05], 0.6, camera_up_m=0.05)
+        up.move_to(X, teleport=True)
+        X_WC = up.camera_pose()
+        X_EC = np.linalg.inv(up.ee_pose()) @ X_WC
+    # the default mount stands 6 cm beside and 7.5 cm behind the grasp point: now 12.5 cm
+    np.testing.assert_allclose(X_EC[:3, 3], [0.06, 0.0, 0.03 - 0.105 - 0.05], atol=1e-6)
+    # the optical axis (camera z) meets the table top at the target point
+    t = (0.426 - X_WC[2, 3]) / X_WC[2, 2]
+    np.testing.assert_allclose(X_WC[:2, 3] + t * X_WC[:2, 2], [0.5, 0.05], atol=2e-3)
+    with pytest.raises(ValueError, match="face plane"):
+        camera_mount(0.03)

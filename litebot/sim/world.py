@@ -45,6 +45,27 @@ X_HC = np.array([
 
 HAND_LINK_FACES_MARGIN = 0.01  # metres the camera origin keeps from the hand's face planes
 
+
+def camera_mount(up_m: float = 0.0) -> np.ndarray:
+    """The wrist camera's pose in the hand frame, ``X_HC``, moved ``up_m`` metres up the wrist
+    (along the hand's -z, away from the fingertips). Thesis 5.1 suggests mounting it further up
+    against a held object hiding the view of the next one; the fingertips stand 7.5 cm in front
+    of the default mount (``up_m = 0``).
+
+    Raises
+    ------
+    ValueError
+        When the camera's origin would come within :data:`HAND_LINK_FACES_MARGIN` of the hand's
+        z = 0 face plane (TinyRenderer then took 3.5-12 s a frame): ``up_m`` within 1 cm of 3 cm.
+    """
+    X = X_HC.copy()
+    X[2, 3] -= float(up_m)
+    if abs(X[2, 3]) < HAND_LINK_FACES_MARGIN:
+        raise ValueError(f"a camera {up_m} m up the wrist sits {100 * abs(X[2, 3]):.1f} cm off the "
+                         f"hand's face plane (keep {100 * HAND_LINK_FACES_MARGIN:.0f} cm); choose "
+                         "another offset, e.g. 0.01 or 0.05")
+    return X
+
 # Over-the-shoulder view for pictures and animations (not seen by the pipeline).
 SHOULDER_EYE = [1.35, -0.95, 1.15]
 SHOULDER_TARGET = [0.35, 0.0, 0.5]
@@ -220,6 +241,9 @@ class World(Closeable):
         links 3-7's shadow across the table goes with them. Pictures
         from elsewhere (:meth:`shoulder_view`, GIFs) show an arm cut off at the shoulder and a
         hand floating in the air: build worlds that record such pictures with True.
+    camera_up_m : float
+        The wrist camera mounted this far further up the wrist than the default (metres,
+        :func:`camera_mount`): a demonstration and the runs that follow it must share it.
     shadow_pass : bool
         EGL only: really turn off the shadow map that PyBullet's EGL plugin draws whatever
         ``shadow=0`` says (False, the default: :mod:`litebot.sim.egl_shadow`), or let it draw
@@ -241,8 +265,11 @@ class World(Closeable):
 
     def __init__(self, gui: bool = False, renderer: str = "auto", image_size=1024,
                  table: str = "wood", time_step: float = 1.0 / 240.0, light_direction=None,
-                 segmentation: bool = True, arm_visuals: bool = True, shadow_pass: bool = False):
+                 segmentation: bool = True, arm_visuals: bool = True, shadow_pass: bool = False,
+                 camera_up_m: float = 0.0):
         self.client, self.gui, self.robot = None, gui, None
+        self.camera_up_m = float(camera_up_m)
+        self.X_HC = camera_mount(camera_up_m)
         if renderer not in RENDERERS:
             raise RendererError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
         if table not in ("wood", "grey"):
@@ -457,7 +484,7 @@ class World(Closeable):
 
     def camera_pose(self) -> np.ndarray:
         """Pose of the wrist camera X_WC (OpenCV frame: x right, y down, z along the gripper)."""
-        return self.robot.hand_pose() @ X_HC
+        return self.robot.hand_pose() @ self.X_HC
 
     def capture(self, window: Optional[tuple] = None) -> Observation:
         """One wrist RGB-D capture at the current pose.
@@ -577,7 +604,8 @@ def _grey_table_urdf() -> str:
     return str(urdf)
 
 
-def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
+def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0,
+               camera_up_m: float = 0.0) -> np.ndarray:
     """An end-effector pose looking straight down, ``height`` metres above the world origin's
     plane, placed so the wrist camera's optical axis passes through ``target_xy`` on the table:
     :func:`litebot.camera.look_down_pose` with this arm's camera mount.
@@ -590,8 +618,10 @@ def start_pose(target_xy, height: float = 0.6, yaw: float = 0.0) -> np.ndarray:
         End-effector height in the world, metres.
     yaw : float
         Rotation of the hand about the vertical, radians (0: hand x along world x).
+    camera_up_m : float
+        The camera's mount (:func:`camera_mount`), metres up the wrist.
     """
-    return look_down_pose(target_xy, height, yaw, np.linalg.inv(_X_HE) @ X_HC)
+    return look_down_pose(target_xy, height, yaw, np.linalg.inv(_X_HE) @ camera_mount(camera_up_m))
 
 
 # grasp target E relative to the hand H: 10.5 cm along the hand's z (panda.urdf)
