@@ -18,6 +18,7 @@ _PANELS = {
     "filter_panel": "matching",
     "noise_panel": "vision",
     "run_panel": "run",
+    "stage_panel": "stages",
 }
 
 __all__ = sorted(_PANELS)
