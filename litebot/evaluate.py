@@ -47,7 +47,7 @@ from joblib import Parallel, delayed, parallel_config
 from . import __version__
 from .jsonio import to_jsonable
 from .metrics import OBJECT_SYMMETRY, pose_error
-from .scenes import OBJECT_NAMES, Suite, Trial, load_suite
+from .scenes import TASK_NAMES, Suite, Trial, load_suite, task_objects
 from .sim import SIMULATORS
 from .sim.perturb import Perturbation
 from .resources import RssSampler as _RssSampler
@@ -280,8 +280,9 @@ def failure_breakdown(records: Sequence[dict]) -> Dict[str, int]:
     return counts
 
 
-def _errors(offset, task: str, X_WO_demo, X_WO_live) -> dict:
-    err = pose_error(offset @ X_WO_demo, X_WO_live, OBJECT_SYMMETRY.get(task, "none"))
+def _errors(offset, name: str, X_WO_demo, X_WO_live) -> dict:
+    """The errors of ``offset`` on the object ``name`` (its symmetry: ``OBJECT_SYMMETRY``)."""
+    err = pose_error(offset @ X_WO_demo, X_WO_live, OBJECT_SYMMETRY.get(name, "none"))
     return {"translation_error_m": err.translation_m, "rotation_error_deg": err.rotation_deg,
             "rotation_error_sym_deg": err.symmetric_rotation_deg}
 
@@ -379,7 +380,8 @@ def trial_record(trial: Trial, run: RunSpec, settings: TrialSettings) -> dict:
                                            # no pictures: only the wrist looks, and it
                                            # never sees links 3-7 (litebot.sim.urdfs)
                                            arm_visuals=False)
-            if not world.settle_report.get(trial.task, {}).get("on_table", True):
+            if not all(world.settle_report.get(name, {}).get("on_table", True)
+                       for name in task_objects(trial.task)):
                 record["failure"] = FELL_OFF
                 out["excluded"] = True
             else:
@@ -419,7 +421,8 @@ def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, 
     from .sim.perturb import PerturbedRobot
 
     record, perturbation = out["trial"], settings.perturbation
-    X_WO_live = world.object_pose(trial.task)
+    picked = task_objects(trial.task)[0]  # a two-object task's first stage aligns to it
+    X_WO_live = world.object_pose(picked)
     robot = PerturbedRobot(world, perturbation, trial.id) if perturbation.touches_camera else world
     got, out["traceback"] = _run_bot(corpus, config, robot, trial.task,
                                      settings.bot_factory or _real_bot)
@@ -428,7 +431,7 @@ def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, 
     record.update({k: got.get(k) for k in ("chosen_demo", "matches", "iterations",
                                             "align_seconds", "status", "converged")})
     record["chosen_task"] = chosen_task
-    record.update(_errors(offset, trial.task, settings.demo_poses[chosen_task or trial.task],
+    record.update(_errors(offset, picked, settings.demo_poses[chosen_task or trial.task],
                           X_WO_live))
     if out["traceback"] is None:
         outcome = world.check(trial.task)
@@ -441,17 +444,18 @@ def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, 
         record["failure"] = got["failure"]
 
 
-def demo_object_poses(demo_suite=DEMO_SUITE, tasks=OBJECT_NAMES,
+def demo_object_poses(demo_suite=DEMO_SUITE, tasks=TASK_NAMES,
                       simulator: str = "process") -> Dict[str, np.ndarray]:
-    """True pose X_WO of each demonstration's object, from building its scene once (in a child
-    process by default, so that a ``--jobs 1`` sweep's own process never holds a world)."""
+    """True pose X_WO of each demonstration's object (a two-object task's first, which its first
+    stage aligns to), from building its scene once (in a child process by default, so that a
+    ``--jobs 1`` sweep's own process never holds a world)."""
     world_class = _world_class(simulator)
     suite = load_suite(demo_suite)
     poses = {}
     for trial in suite:
         if trial.task in tasks and trial.task not in poses:
             with world_class.from_trial(trial, image_size=16, renderer="tiny") as world:
-                poses[trial.task] = world.object_pose(trial.task)
+                poses[trial.task] = world.object_pose(task_objects(trial.task)[0])
     return poses
 
 
@@ -462,7 +466,7 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
     successes = sum(r["success"] for r in counted)
     failures = failure_breakdown(counted)
     per_task = {}
-    for task in OBJECT_NAMES:
+    for task in TASK_NAMES:
         rows = [r for r in counted if r["task"] == task]
         if not rows:
             continue
@@ -856,7 +860,7 @@ def caption(results: dict) -> str:
 
 
 def table_rows(results: dict):
-    tasks = [t for t in OBJECT_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
+    tasks = [t for t in TASK_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
     return tasks, [(run_label(r, results["runs"]), [r["summary"]["per_task"].get(t) for t in tasks])
                    for r in results["runs"]]
 

@@ -11,6 +11,9 @@ no demonstration knows (:data:`CLUTTER_NAMES`: the duck, the teddy, a small cube
 of pybullet_data's thousand random shapes as ``random-042``), which LiteBot must ignore. Positions are metres in the world frame; Euler
 angles are xyz in radians, as ``pybullet.getQuaternionFromEuler`` takes them. Objects are dropped
 from that pose and settle on the table; for the domino line the pose is its first domino's.
+A two-object task (thesis 5.1, :data:`MULTISTAGE_TASKS`: ``lego_tray``, ``ball_tray``,
+``lego_jenga``) has both its objects in ``objects``: the one it picks and the one it puts that
+into or onto (the tray, :data:`PROP_NAMES`, is no task by itself).
 This module only reads, checks and draws the files: ``litebot.sim.World.from_trial`` builds them,
 and :func:`generate_suite` draws fresh ones around the demonstrations' scenes.
 """
@@ -29,11 +32,41 @@ from .rotations import (axis_angle_to_quat, euler_xyz_to_quat, quat_multiply, qu
                         quat_to_euler_xyz)
 
 OBJECT_NAMES = ("lego", "mug", "ball", "jenga", "domino")
-TASK_NAMES = OBJECT_NAMES  # each task is named after the object it manipulates
+#: Objects that something is put onto or into and that are no task by themselves: the tray
+#: (pybullet_data's ``tray/traybox.urdf``, scaled to fit the table: ``litebot.sim.objects``).
+PROP_NAMES = ("tray",)
+#: Two-object tasks (thesis 5.1: pick the spoon, then place it in the mug): the object picked,
+#: then the object it is put into or onto. Their stages follow that order; underscores keep trial
+#: ids such as ``lego_tray-3`` readable.
+MULTISTAGE_TASKS = {"lego_tray": ("lego", "tray"), "ball_tray": ("ball", "tray"),
+                    "lego_jenga": ("lego", "jenga")}
+#: The five single-object tasks, each named after the object it manipulates, then the two-object ones.
+TASK_NAMES = OBJECT_NAMES + tuple(MULTISTAGE_TASKS)
 #: Objects with no demonstration, for clutter: pybullet_data's duck, teddy, 5 cm cube and 6 cm
 #: sphere (the ball's mesh untinted), and ``random-000`` .. ``random-999`` for its random shapes.
 CLUTTER_NAMES = ("duck", "teddy", "cube", "sphere")
 RANDOM_SHAPES = 1000
+
+
+def task_objects(task: str) -> Tuple[str, ...]:
+    """The objects ``task`` manipulates, one per stage: ``(task,)`` for a single-object task,
+    ``(picked, placed onto or into)`` for a two-object one (:data:`MULTISTAGE_TASKS`).
+
+    Raises
+    ------
+    KeyError
+        For a name that is no task of :data:`TASK_NAMES`.
+
+    Examples
+    --------
+    >>> task_objects("mug"), task_objects("lego_tray")
+    (('mug',), ('lego', 'tray'))
+    """
+    if task in MULTISTAGE_TASKS:
+        return MULTISTAGE_TASKS[task]
+    if task in OBJECT_NAMES:
+        return (task,)
+    raise KeyError(f"no task {task!r}; known tasks are {list(TASK_NAMES)}")
 
 
 def is_clutter(name: str) -> bool:
@@ -55,7 +88,7 @@ class ObjectSpec:
     Attributes
     ----------
     name : str
-        One of :data:`OBJECT_NAMES`.
+        One of :data:`OBJECT_NAMES` or :data:`PROP_NAMES` (or a clutter name).
     position : tuple of 3 floats
         Drop position in the world, metres.
     euler : tuple of 3 floats
@@ -83,8 +116,15 @@ class Trial:
 
     @property
     def target(self) -> ObjectSpec:
-        """The object the task is about: the first object named after the task."""
-        return next(o for o in self.objects if o.name == self.task)
+        """The object the task is about: the first object named after the task; for a
+        two-object task, the first object of the one it picks (:func:`task_objects`)."""
+        return self.targets[0]
+
+    @property
+    def targets(self) -> Tuple[ObjectSpec, ...]:
+        """The objects the task manipulates, one per stage (:func:`task_objects`): the first
+        object of each name."""
+        return tuple(next(o for o in self.objects if o.name == name) for name in task_objects(self.task))
 
     def to_json(self) -> dict:
         out = {"id": self.id, "task": self.task, "objects": [o.to_json() for o in self.objects],
@@ -160,9 +200,10 @@ def _object(data, where: str, clutter: bool = False) -> ObjectSpec:
     if clutter and not is_clutter(name):
         raise SceneError(f"{where}: field 'name' is {name!r}; clutter is one of {list(CLUTTER_NAMES)} "
                          f"or random-000 .. random-{RANDOM_SHAPES - 1}")
-    if not clutter and name not in OBJECT_NAMES:
-        raise SceneError(f"{where}: field 'name' is {name!r}; known objects are {list(OBJECT_NAMES)} "
-                         "(objects without a demonstration go in 'clutter')")
+    if not clutter and name not in OBJECT_NAMES + PROP_NAMES:
+        raise SceneError(f"{where}: field 'name' is {name!r}; known objects are "
+                         f"{list(OBJECT_NAMES + PROP_NAMES)} (objects without a demonstration go in "
+                         "'clutter')")
     position = _vector(data.get("position"), where, "position")
     if not (-2.0 < position[0] < 2.0 and -2.0 < position[1] < 2.0 and 0.0 <= position[2] < 2.0):
         raise SceneError(f"{where}: field 'position' {list(position)} is far outside the workspace (metres)")
@@ -201,8 +242,9 @@ def parse_trial(data, index: int | None = None) -> Trial:
     objs = tuple(_object(o, f"{where}, objects[{i}]") for i, o in enumerate(objects))
     dists = tuple(_object(o, f"{where}, distractors[{i}]") for i, o in enumerate(distractors))
     mess = tuple(_object(o, f"{where}, clutter[{i}]", clutter=True) for i, o in enumerate(clutter))
-    if not any(o.name == task for o in objs):
-        raise SceneError(f"{where}: field 'objects' has no {task!r}, the object its task needs")
+    for name in task_objects(task):
+        if not any(o.name == name for o in objs):
+            raise SceneError(f"{where}: field 'objects' has no {name!r}, an object its task needs")
     notes = data.get("notes", "")
     if not isinstance(notes, str):
         raise SceneError(f"{where}: field 'notes' must be a string")
@@ -281,6 +323,15 @@ DISTRACTOR_RATIO = 1.5
 APART_M = 0.10
 RING_M = 0.22
 TABLE_X, TABLE_Y = (0.30, 0.80), (-0.35, 0.35)  # where objects may stand, metres
+#: The two objects of a two-object task stand at least this far apart (centre to centre, on the
+#: table): the tray's rim (9 cm from its centre) then clears a lego or a ball beside it by 3 cm,
+#: and a lego clears the end of a jenga block (7.5 cm from its centre) by 5 cm.
+PAIR_APART_M = 0.15
+PAIR_DRAWS = 50  # draws of the second object before the trial is drawn again
+#: Half the size of the objects much larger than the APART_M rule assumes (the tray's side, the
+#: jenga block's length), metres: added to the gap distractors and clutter keep from a task's
+#: second object, so that none stands on the tray's rim or against the block's end.
+HALF_SIZE_M = {"tray": 0.09, "jenga": 0.075}
 DISTRACTOR_NAMES = ("lego", "mug", "ball", "jenga")  # a ten-domino line is no distractor
 LINE_LENGTH_M = 0.36  # the domino line: ten dominoes 4 cm apart along its x from the first
 
@@ -383,20 +434,65 @@ def _place_near(rng, target: ObjectSpec, taken, ok, draws: int = 200):
     return None
 
 
+def _move_targets(rng, demo: Trial):
+    """The task's objects moved and turned independently, each as :func:`_move_target` moves one.
+
+    Returns ``[(spec, moved_m, turned_rad), ...]``, one per object; for two objects the second
+    is drawn again until both stand on the table :data:`PAIR_APART_M` apart, and None is
+    returned when no draw of :data:`PAIR_DRAWS` does.
+    """
+    first, *others = demo.targets
+    moves = [_move_target(rng, first)]
+    for other in others:
+        for _ in range(PAIR_DRAWS):
+            move = _move_target(rng, other)
+            if (_on_table(move[0].position) and _on_table(moves[0][0].position)
+                    and _planar_gap(move[0].position, moves[0][0].position) >= PAIR_APART_M):
+                moves.append(move)
+                break
+        else:
+            return None
+    return moves
+
+
+def _move_note(spec: ObjectSpec, moved: float, turned: float) -> Tuple[str, str]:
+    text = f"moved {100 * moved:.1f} cm and turned {math.degrees(turned):+.0f} deg about z"
+    return text, (f"tipped {math.degrees(_tilt(spec.euler)):.0f} deg" if spec.name in TIPPED else "")
+
+
+def _move_notes(moves) -> str:
+    """How far each object moved and turned from the demonstration (and how far apart two are)."""
+    if len(moves) == 1:
+        text, tip = _move_note(*moves[0])
+        return f"{text} from the demonstration" + (f"; {tip}" if tip else "")
+    parts = []
+    for spec, moved, turned in moves:
+        text, tip = _move_note(spec, moved, turned)
+        parts.append(f"the {spec.name} {text}" + (f" ({tip})" if tip else ""))
+    a, b = moves[0][0].position, moves[1][0].position
+    return (", ".join(parts) + " from the demonstration; "
+            f"they stand {100 * _planar_gap(a, b):.1f} cm apart")
+
+
 def _draw_trial(rng, trial_id: str, demo: Trial, demo_scenes: Dict[str, Trial],
                 n_distractors: int, n_clutter: int):
-    target, moved, turned = _move_target(rng, demo.target)
-    notes = [f"moved {100 * moved:.1f} cm and turned {math.degrees(turned):+.0f} deg about z from "
-             "the demonstration"]
-    if target.name in TIPPED:
-        notes[0] += f"; tipped {math.degrees(_tilt(target.euler)):.0f} deg"
+    moves = _move_targets(rng, demo)
+    if moves is None:
+        return None
+    targets = tuple(m[0] for m in moves)
+    target, moved = targets[0], max(m[1] for m in moves)
+    notes = [_move_notes(moves)]
+
+    def clear(q):  # of the task's second object, its size counted
+        return all(_gap(q, t) >= APART_M + HALF_SIZE_M.get(t.name, 0.0) for t in targets[1:])
+
     taken, distractors, clutter = [], [], []
-    kinds = [k for k in DISTRACTOR_NAMES if k != target.name and k in demo_scenes]
+    kinds = [k for k in DISTRACTOR_NAMES if k not in task_objects(demo.task) and k in demo_scenes]
     for name in rng.permutation(kinds)[:n_distractors]:
         name = str(name)
         own = demo_scenes[name].target.position
         far = max(DISTRACTOR_OWN_M, DISTRACTOR_RATIO * moved)
-        point = _place_near(rng, target, taken, lambda q: _planar_gap(q, own) >= far)
+        point = _place_near(rng, target, taken, lambda q: _planar_gap(q, own) >= far and clear(q))
         if point is None:
             return None
         taken.append(point)
@@ -408,14 +504,14 @@ def _draw_trial(rng, trial_id: str, demo: Trial, demo_scenes: Dict[str, Trial],
         named = rng.uniform() < 0.5
         name = (CLUTTER_NAMES[rng.integers(len(CLUTTER_NAMES))] if named
                 else f"random-{rng.integers(RANDOM_SHAPES):03d}")
-        point = _place_near(rng, target, taken, lambda q: True)
+        point = _place_near(rng, target, taken, clear)
         if point is None:
             return None
         taken.append(point)
         clutter.append(ObjectSpec(name, (round(point[0], 4), round(point[1], 4), 0.46),
                                   (0.0, 0.0, round(rng.uniform(-math.pi, math.pi), 4))))
         notes.append(f"{name} clutter {100 * _gap(point, target):.1f} cm away")
-    return Trial(trial_id, demo.task, (target,), tuple(distractors), "; ".join(notes), tuple(clutter))
+    return Trial(trial_id, demo.task, targets, tuple(distractors), "; ".join(notes), tuple(clutter))
 
 
 def _tilt(euler) -> float:
@@ -436,7 +532,7 @@ def _one_trial(settings: GeneratorSettings, index: int, demo_scenes: Dict[str, T
         trial = _draw_trial(rng, f"{task}-s{settings.seed}-{index:03d}", demo_scenes[task],
                             demo_scenes, n_d, n_clutter)
         if trial is None:
-            reasons.append("no room: for its distractors or clutter")
+            reasons.append("no room: for its second object, distractors or clutter")
             continue
         verdict = check(trial) if check is not None else True
         if verdict:
@@ -463,7 +559,8 @@ def generator_settings(seed: int, trials: int, tasks=None, distractors: float = 
     """Check a generator request; raise :class:`GenerationError` naming what is wrong."""
     scenes = _demo_scenes(demo_scenes)
     known = [t for t in scenes if t in TASK_NAMES]
-    tasks = tuple(known if not tasks else tasks)
+    # two-object tasks only when named: a seed's default suite stays the one drawn before them
+    tasks = tuple([t for t in known if t in OBJECT_NAMES] if not tasks else tasks)
     unknown = [t for t in tasks if t not in known]
     if unknown:
         raise GenerationError(f"unknown task(s) {unknown}: tasks with a demonstration scene and a "
@@ -486,11 +583,14 @@ def generate_suite(seed: int, trials: int, tasks=None, distractors: float = 1 / 
     For each trial, the task object is moved from its demonstration's scene uniformly within a
     disc of :data:`MOVE_M` (10 cm) and turned uniformly within +-90 degrees about z; the ball is
     also tipped up to 30 degrees (the thesis's one object turned about another axis, 4.2.1). For a
-    domino line the pose moved is its first domino's. In a share ``distractors`` of the trials one
-    or two other known objects stand near it (within 22 cm, at least 10 cm off), each at least
-    12 cm, and 1.5 times farther than the task object moved, from where its own demonstration had
-    it: so which task is meant is never in doubt (see ``data/README-eval.md``). In a share
-    ``clutter`` of the trials, one object with no demonstration stands near it.
+    domino line the pose moved is its first domino's. A two-object task (thesis 5.1) moves and
+    turns each of its objects so, independently, the second drawn again until the two stand on
+    the table at least :data:`PAIR_APART_M` (15 cm) apart. In a share ``distractors`` of the
+    trials one or two other known objects stand near the (first) task object (within 22 cm, at
+    least 10 cm off it and off the second, plus the tray's rim), each at least 12 cm, and 1.5
+    times farther than the task objects moved, from where its own demonstration had it: so which
+    task is meant is never in doubt (see ``data/README-eval.md``). In a share ``clutter`` of the
+    trials, one object with no demonstration stands near it.
 
     Parameters
     ----------
@@ -498,7 +598,9 @@ def generate_suite(seed: int, trials: int, tasks=None, distractors: float = 1 / 
     trials : int
         Spread evenly over ``tasks`` (trial ``i`` is of ``tasks[i % len(tasks)]``).
     tasks : sequence of str, optional
-        Default: every task of ``demo_scenes`` that has a task check (:data:`TASK_NAMES`).
+        Any task of ``demo_scenes`` that has a task check (:data:`TASK_NAMES`). Default: every
+        single-object one (:data:`OBJECT_NAMES`); the two-object tasks (:data:`MULTISTAGE_TASKS`)
+        are drawn when named, so that the default suite of a seed is the one it drew before them.
     distractors, clutter : float
         Shares of the trials, in [0, 1]; the trials that get them are drawn from the seed.
     check : callable, optional

@@ -10,6 +10,7 @@ import pytest
 
 from litebot import evaluate, report
 from litebot.evaluate import run_sweep
+from litebot.scenes import OBJECT_NAMES
 from litebot.sim.perturb import Perturbation
 
 SUITE = "data/suites/thesis.json"
@@ -34,7 +35,7 @@ def test_thesis_table_holds_the_cited_figures():
     rows = t["table_4_2"]["methods"]
     assert set(rows) == set(evaluate.METHODS)
     for row in rows.values():  # each mean is its row's mean over the five objects
-        rates = [row["per_task"][o]["success_rate"] for o in report.OBJECT_NAMES]
+        rates = [row["per_task"][o]["success_rate"] for o in OBJECT_NAMES]
         assert row["success_rate"] == pytest.approx(sum(rates) / 5)
 
 

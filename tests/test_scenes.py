@@ -162,3 +162,65 @@ def test_suite_saves_and_loads(tmp_path):
     suite = generate_suite(seed=4, trials=5, clutter=0.4)
     again = load_suite(suite.save(tmp_path / "s.json"))
     assert again.trials == suite.trials and again.meta == suite.meta
+
+
+# -- two-object tasks (thesis 5.1) -------------------------------------------------------------
+
+from litebot.scenes import (HALF_SIZE_M, MULTISTAGE_TASKS, OBJECT_NAMES, PAIR_APART_M,  # noqa: E402
+                            TABLE_X, TABLE_Y, TASK_NAMES, task_objects)
+
+
+def test_two_object_tasks_name_their_objects_and_need_both():
+    assert TASK_NAMES == OBJECT_NAMES + ("lego_tray", "ball_tray", "lego_jenga")
+    assert task_objects("lego_jenga") == ("lego", "jenga") and task_objects("jenga") == ("jenga",)
+    with pytest.raises(KeyError, match="known tasks"):
+        task_objects("tray")  # an object things are put into, no task by itself
+    data = {"id": "lego_tray-1", "task": "lego_tray",
+            "objects": [{"name": "tray", "position": [0.5, 0.1, 0.45]},
+                        {"name": "lego", "position": [0.5, -0.1, 0.45]}]}
+    trial = parse_trial(data)
+    assert trial.target.name == "lego" and [o.name for o in trial.targets] == ["lego", "tray"]
+    with pytest.raises(SceneError, match="no 'tray'"):
+        parse_trial(dict(data, objects=data["objects"][1:]))
+    with pytest.raises(SceneError, match="'task'"):
+        parse_trial(dict(data, task="tray"))
+
+
+def test_the_default_tasks_stay_the_five_single_ones():
+    """A seed's default suite is the one it drew before the two-object tasks came."""
+    assert generate_suite(seed=1, trials=8).meta["generator"]["tasks"] == list(OBJECT_NAMES)
+
+
+def test_a_two_object_trial_moves_both_objects_independently_and_keeps_them_apart():
+    demos = {t.task: t for t in load_suite("data/suites/demos.json")}
+    suite = generate_suite(seed=8, trials=30, tasks=list(MULTISTAGE_TASKS), distractors=0.5,
+                           clutter=0.3)
+    moves = []  # per trial, per object: (dx, dy) from its place in the demonstration's scene
+    for trial in suite:
+        assert [o.name for o in trial.objects] == list(task_objects(trial.task))
+        for obj, demo in zip(trial.targets, demos[trial.task].targets):
+            assert math.dist(obj.position[:2], demo.position[:2]) <= MOVE_M + 1e-3
+            turn = (obj.euler[2] - demo.euler[2] + math.pi) % (2 * math.pi) - math.pi
+            if obj.name != "ball":  # the ball is tipped too: its euler z is no turn
+                assert obj.euler[:2] == (0.0, 0.0) and abs(turn) <= math.pi / 2 + 1e-3
+            assert TABLE_X[0] <= obj.position[0] <= TABLE_X[1]
+            assert TABLE_Y[0] <= obj.position[1] <= TABLE_Y[1]
+        moves.append([np.subtract(o.position[:2], d.position[:2])
+                      for o, d in zip(trial.targets, demos[trial.task].targets)])
+        first, second = trial.targets
+        assert math.dist(first.position[:2], second.position[:2]) >= PAIR_APART_M - 1e-3
+        assert "they stand" in trial.notes
+        for d in trial.distractors + trial.clutter:
+            assert d.name not in task_objects(trial.task)
+            assert math.dist(d.position[:2], first.position[:2]) >= APART_M - 1e-3
+            assert (math.dist(d.position[:2], second.position[:2])
+                    >= APART_M + HALF_SIZE_M.get(second.name, 0.0) - 1e-3), trial.id
+    moves = np.array(moves)  # (trials, 2 objects, 2)
+    assert sorted({t.task for t in suite}) == sorted(MULTISTAGE_TASKS)
+    # each object's move differs between trials, and the two objects' from each other
+    for k in (0, 1):
+        assert len(np.unique(np.round(moves[:, k], 4), axis=0)) == len(suite)
+    assert np.all(np.abs(moves[:, 0] - moves[:, 1]).max(axis=1) > 1e-3)
+    for axis in (0, 1):  # drawn independently: the one's move says little of the other's
+        assert abs(np.corrcoef(moves[:, 0, axis], moves[:, 1, axis])[0, 1]) < 0.5
+    assert any(t.distractors for t in suite) and any(t.clutter for t in suite)
