@@ -1,4 +1,4 @@
-"""The five tasks' success checks, and scripted ground-truth solutions to check them with.
+"""The tasks' success checks, and scripted ground-truth solutions to check them with.
 
 Both read ground truth (object poses and contacts), so they live on the simulator's side: only
 evaluation and tests call them, never the pipeline.
@@ -6,6 +6,19 @@ evaluation and tests call them, never the pipeline.
 - lego, mug, ball, jenga: picked up. At the end the object is at least 10 cm above where it
   rested and still between the fingers after a 1 s hold.
 - domino: the line is knocked over. Every domino is tilted past 60 degrees.
+
+The two-object tasks of thesis 5.1 (pick one object, put it into or onto another:
+``litebot.scenes.MULTISTAGE_TASKS``) are checked after the scene settles for 1 s, the gripper
+left as the run left it (a check that opened it would drop a lego still held over the tray
+into it):
+
+- lego_tray, ball_tray: the object lies in the tray. Its centre, in the tray's frame, is inside
+  the tray's floor (the 12.6 cm square between the walls' inner faces,
+  :func:`litebot.sim.objects.tray_geometry`) and below the rim (3.8 cm up), and it is not
+  between the fingers.
+- lego_jenga: the lego stands on the jenga block. Its centre is over the block's top face (in
+  the block's frame), its lowest corner within 1 cm of that face's height, its vertical tilted
+  less than 20 degrees, and it is not between the fingers.
 """
 
 from __future__ import annotations
@@ -15,13 +28,17 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from ..scenes import TASK_NAMES
+from ..scenes import MULTISTAGE_TASKS, TASK_NAMES
+from .objects import tray_geometry
 from .panda import FINGER_JOINTS
 from .world import TABLE_TOP_Z, World
 
 LIFT_M = 0.10
 HOLD_S = 1.0
 TOPPLE_DEG = 60.0
+SETTLE_S = 1.0  # the two-object checks let the scene come to rest this long first
+STACK_GAP_M = 0.01  # the lego's lowest corner within this of the block's top face
+STACK_TILT_DEG = 20.0
 
 
 @dataclass(frozen=True)
@@ -72,19 +89,92 @@ def check_pick(world: World, name: str, hold_s: float = HOLD_S) -> TaskOutcome:
                                        "lift_start_m": lift_start})
 
 
+def _tilt_deg(R_WO: np.ndarray) -> float:
+    """Angle between a body's z axis and the world's vertical, degrees."""
+    return float(np.degrees(np.arccos(np.clip(R_WO[2, 2], -1.0, 1.0))))
+
+
 def check_domino(world: World, wait_s: float = 3.0) -> TaskOutcome:
     """Every domino of the line tilted past 60 degrees from upright, after ``wait_s`` seconds
     for the cascade to run its course."""
     world.step(int(wait_s / world.time_step))
-    tilts = []
-    for body in world.objects["domino"].bodies:
-        _, quat = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
-        up = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 2]
-        tilts.append(float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0)))))
+    tilts = [_tilt_deg(world.object_pose("domino", i)[:3, :3])
+             for i in range(len(world.objects["domino"].bodies))]
     fallen = sum(t > TOPPLE_DEG for t in tilts)
     ok = fallen == len(tilts)
     return TaskOutcome("domino", ok, f"{fallen} of {len(tilts)} dominoes tilted past {TOPPLE_DEG:.0f} deg",
                        {"tilts_deg": tilts})
+
+
+def _settled(world: World, settle_s: float) -> None:
+    world.step(int(settle_s / world.time_step))
+
+
+def _in_frame(X_WB: np.ndarray, p_W) -> np.ndarray:
+    """A world point in body B's frame: ``p_B = X_WB^-1 p_W``."""
+    return X_WB[:3, :3].T @ (np.asarray(p_W, dtype=float) - X_WB[:3, 3])
+
+
+def check_in_tray(world: World, task: str, name: str, settle_s: float = SETTLE_S) -> TaskOutcome:
+    """``name`` lies in the tray: after ``settle_s`` seconds its centre, in the tray's frame, is
+    inside the floor's square and below the rim (:func:`litebot.sim.objects.tray_geometry`), and
+    it is not between the fingers.
+
+    ``details``: ``p_TO`` (the centre in the tray's frame, metres), ``inside``, ``below_rim``,
+    ``held``, and ``inner_half_m`` and ``rim_z`` it was measured against.
+    """
+    _settled(world, settle_s)
+    tray = tray_geometry()
+    p_TO = _in_frame(world.object_pose("tray"), world.object_pose(name)[:3, 3])
+    inside = bool(np.all(np.abs(p_TO[:2]) <= tray.inner_half_m))
+    below = bool(p_TO[2] < tray.rim_z)
+    held = _between_fingers(world, world.objects[name].body)
+    ok = inside and below and not held
+    where = "inside" if inside else f"outside (the floor is +-{100 * tray.inner_half_m:.1f} cm)"
+    msg = (f"{name} {100 * np.hypot(*p_TO[:2]):.1f} cm from the tray's centre, {where}, "
+           f"{100 * p_TO[2]:.1f} cm above its base (rim {100 * tray.rim_z:.1f} cm), "
+           f"{'held' if held else 'not held'} between the fingers")
+    return TaskOutcome(task, ok, msg, {"p_TO": p_TO.tolist(), "inside": inside, "below_rim": below,
+                                       "held": held, "inner_half_m": tray.inner_half_m,
+                                       "rim_z": tray.rim_z})
+
+
+def _box_half_extents(world: World, name: str) -> np.ndarray:
+    """Half the sides of an object's collision box along its own axes (the lego's box is turned
+    in its file: 90 degrees about x), metres."""
+    shape = p.getCollisionShapeData(world.objects[name].body, -1, physicsClientId=world.client)[0]
+    R_OS = np.array(p.getMatrixFromQuaternion(shape[6])).reshape(3, 3)
+    return np.abs(R_OS) @ (np.asarray(shape[3], dtype=float) / 2.0)
+
+
+def check_on_top(world: World, task: str, name: str, base: str,
+                 settle_s: float = SETTLE_S) -> TaskOutcome:
+    """``name`` stands on ``base``'s top face: after ``settle_s`` seconds its centre is over the
+    face (in ``base``'s frame, within its box's half sides), its lowest corner within
+    ``STACK_GAP_M`` of the face's height, its vertical tilted less than ``STACK_TILT_DEG``, and
+    it is not between the fingers. The top face is that of ``base``'s box axis nearest the
+    vertical (the jenga block lying flat: its 3 cm side).
+
+    ``details``: ``p_BO`` (the centre in the base's frame), ``over``, ``gap_m`` (lowest corner
+    above the face), ``tilt_deg``, ``held``.
+    """
+    _settled(world, settle_s)
+    X_WB, X_WO = world.object_pose(base), world.object_pose(name)
+    half_B, half_O = _box_half_extents(world, base), _box_half_extents(world, name)
+    up = int(np.argmax(np.abs(X_WB[2, :3])))  # the base's own axis nearest the vertical
+    across = [i for i in range(3) if i != up]
+    p_BO = _in_frame(X_WB, X_WO[:3, 3])
+    over = bool(np.all(np.abs(p_BO[across]) <= half_B[across]))
+    top_z = X_WB[2, 3] + np.abs(X_WB[2, :3]) @ half_B
+    bottom_z = X_WO[2, 3] - np.abs(X_WO[2, :3]) @ half_O
+    gap, tilt = float(bottom_z - top_z), _tilt_deg(X_WO[:3, :3])
+    held = _between_fingers(world, world.objects[name].body)
+    ok = over and abs(gap) <= STACK_GAP_M and tilt < STACK_TILT_DEG and not held
+    msg = (f"{name} {'over' if over else 'not over'} the {base}'s top, its bottom "
+           f"{100 * gap:+.1f} cm from it, tilted {tilt:.0f} deg, "
+           f"{'held' if held else 'not held'} between the fingers")
+    return TaskOutcome(task, ok, msg, {"p_BO": p_BO.tolist(), "over": over, "gap_m": gap,
+                                       "tilt_deg": tilt, "held": held})
 
 
 def check(world: World, task: str) -> TaskOutcome:
@@ -93,6 +183,11 @@ def check(world: World, task: str) -> TaskOutcome:
         raise ValueError(f"unknown task {task!r}; known tasks are {list(TASK_NAMES)}")
     if task == "domino":
         return check_domino(world)
+    if task in MULTISTAGE_TASKS:
+        picked, placed = MULTISTAGE_TASKS[task]
+        if placed == "tray":
+            return check_in_tray(world, task, picked)
+        return check_on_top(world, task, picked, placed)
     return check_pick(world, task)
 
 
@@ -126,8 +221,35 @@ def grasp_pose(world: World, task: str) -> np.ndarray:
     return _down(0.0, X_WO[:3, 3])  # ball
 
 
+#: How far above the surface it is put on the held object is let go, metres: a drop this short
+#: does not bounce the ball out of the tray nor tip the lego off the block.
+RELEASE_M = 0.01
+#: The height of the object's centre above its lowest point when grasped by :func:`grasp_pose`
+#: (the lego's half height plus the grasp's 4 mm above its centre; the ball's radius), metres.
+HELD_DROP_M = {"lego": 0.0115 + 0.004, "ball": 0.03}
+
+
+def place_pose(world: World, task: str, X_grasp: np.ndarray) -> np.ndarray:
+    """Where the hand lets go in a two-object task, from the placed object's true pose: the
+    grasp's orientation, over the centre of the tray or of the block's top face, the held
+    object's lowest point ``RELEASE_M`` above the floor or the face."""
+    picked, placed = MULTISTAGE_TASKS[task]
+    X_WP = world.object_pose(placed)
+    if placed == "tray":
+        surface = X_WP[2, 3] + tray_geometry().floor_z
+    else:
+        surface = X_WP[2, 3] + np.abs(X_WP[2, :3]) @ _box_half_extents(world, placed)
+    X = X_grasp.copy()
+    X[:3, 3] = [X_WP[0, 3], X_WP[1, 3], surface + RELEASE_M + HELD_DROP_M[picked]]
+    return X
+
+
 def scripted_solution(world: World, task: str):
     """Do ``task`` from ground truth: the reference that the success checks are tested with.
+
+    A pick task grasps from above and lifts 15 cm; the domino line is pushed along its axis; a
+    two-object task picks its first object so, moves 12 cm above :func:`place_pose`, lowers to
+    it, opens the gripper and lifts the hand 12 cm away.
 
     Returns the list of (end-effector pose, gripper closed) keyframes it executed.
     """
@@ -138,6 +260,11 @@ def scripted_solution(world: World, task: str):
         if closed is not None:
             world.close_gripper() if closed else world.open_gripper()
         keyframes.append((X.copy(), world.gripper_closed))
+
+    def up(X, dz):
+        Y = X.copy()
+        Y[2, 3] += dz
+        return Y
 
     if task == "domino":
         X_WO = world.object_pose("domino")
@@ -150,13 +277,16 @@ def scripted_solution(world: World, task: str):
         go(_down(yaw + np.pi / 2, base - 0.05 * line_x))
         go(_down(yaw + np.pi / 2, base + 0.03 * line_x))
         return keyframes
-    X_grasp = grasp_pose(world, task)
-    above = X_grasp.copy()
-    above[2, 3] += 0.12
-    go(above, closed=False)
+    picked = MULTISTAGE_TASKS.get(task, (task,))[0]
+    X_grasp = grasp_pose(world, picked)
+    go(up(X_grasp, 0.12), closed=False)
     go(X_grasp)
     go(X_grasp, closed=True)
-    lifted = X_grasp.copy()
-    lifted[2, 3] += 0.15
-    go(lifted)
+    go(up(X_grasp, 0.15))
+    if task in MULTISTAGE_TASKS:
+        X_place = place_pose(world, task, X_grasp)
+        go(up(X_place, 0.12))
+        go(X_place)
+        go(X_place, closed=False)
+        go(up(X_place, 0.12))
     return keyframes
