@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from litebot.demo import load_corpus  # noqa: E402
 from litebot.scenes import load_suite  # noqa: E402
-from litebot.sim.feasibility import check_trial, start_poses  # noqa: E402
+from litebot.sim.feasibility import check_trial, stage_poses  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -35,19 +35,20 @@ def main(argv=None) -> int:
     parser.add_argument("--renderer", default="egl", choices=["auto", "egl", "tiny"])
     parser.add_argument("--scripted", action="store_true", help="also solve each trial from ground truth")
     args = parser.parse_args(argv)
-    poses = start_poses(load_corpus(args.demos))
+    poses = stage_poses(load_corpus(args.demos))  # a two-object task: each stage's object in view
     bad = 0
     for path in args.suite:
         suite = load_suite(path)
         print(f"{path}: {len(suite)} trials")
-        print(f"  {'trial':<14} {'on table':>8} {'pixels':>7} {'cut off':>7} {'distractor':>12} {'scripted':>8}")
+        print(f"  {'trial':<22} {'on table':>8} {'pixels':>7} {'cut off':>7} {'distractor':>12} {'scripted':>8}")
         t0 = time.perf_counter()
         for trial in suite:
             r = check_trial(trial, poses, args.size, args.renderer, args.scripted)
             bad += not r.ok
             dist = ",".join(f"{d:.3f}" for d in r.distractor_m) or "-"
             scripted = "-" if r.scripted is None else str(r.scripted)
-            print(f"  {r.id:<14} {str(r.on_table):>8} {r.pixels:>7} {str(r.cut_off):>7} "
+            pixels = "+".join(str(n) for n in r.stage_pixels)
+            print(f"  {r.id:<22} {str(r.on_table):>8} {pixels:>7} {str(r.cut_off):>7} "
                   f"{dist:>12} {scripted:>8} {'' if r.ok else 'CHECK: ' + r.message}")
         print(f"  checked in {time.perf_counter() - t0:.1f} s")
     print(f"{bad} trial(s) need a look" if bad else "all trials pass")

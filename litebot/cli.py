@@ -10,7 +10,8 @@ every alignment iteration, the error curve and a GIF of the run seen over the sh
 
 ``litebot suite`` draws a fresh suite around the demonstrations' scenes, deterministic per seed,
 keeping only trials that pass the feasibility check (:func:`litebot.scenes.generate_suite`,
-:mod:`litebot.sim.feasibility`).
+:mod:`litebot.sim.feasibility`; a two-object task's objects are each checked in view from their
+own stage's context pose).
 
 ``litebot eval`` runs a whole suite for one or more presets and methods, in parallel, and writes
 ``results.json``, Table 4.2's ``table.md``/``table.csv`` and Figure 4.6's ``success.png``
@@ -192,10 +193,10 @@ def _print_run(trial, config, renderer: str, bot, result, outcome, memory: dict)
 def cmd_suite(args) -> int:
     from .demo import load_corpus
     from .scenes import generate_suite
-    from .sim.feasibility import Checker, start_poses
+    from .sim.feasibility import Checker, stage_poses
 
     corpus = load_corpus(args.demos)
-    check = None if args.unchecked else Checker(start_poses(corpus), renderer=args.renderer)
+    check = None if args.unchecked else Checker(stage_poses(corpus), renderer=args.renderer)
     t0 = time.perf_counter()
     suite = generate_suite(args.seed, args.trials, tasks=args.tasks or None,
                            distractors=args.distractors, clutter=args.clutter, check=check,
@@ -241,8 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     suite = sub.add_parser("suite", help="draw a fresh suite of feasible trials from a seed")
     suite.add_argument("--seed", type=int, required=True, help="the seed: the same seed, the same suite")
     suite.add_argument("--trials", type=int, required=True, help="how many trials, spread over the tasks")
-    suite.add_argument("--tasks", nargs="+", help="tasks to draw (default: every task with a "
-                       "demonstration scene and a task check)")
+    suite.add_argument("--tasks", nargs="+", help="tasks to draw (default: every single-object "
+                       "task with a demonstration scene and a task check; name lego_tray, "
+                       "ball_tray or lego_jenga to draw the two-object ones)")
     suite.add_argument("--distractors", type=float, default=1 / 3,
                        help="share of trials with one or two distractors (default 1/3)")
     suite.add_argument("--clutter", type=float, default=0.0,

@@ -5,7 +5,7 @@ import pytest
 
 from litebot.demo import load_corpus
 from litebot.scenes import generate_suite, parse_trial
-from litebot.sim.feasibility import Checker, check_trial, start_poses
+from litebot.sim.feasibility import Checker, check_trial, stage_poses, start_poses
 
 
 @pytest.fixture(scope="module")
@@ -39,3 +39,37 @@ def test_generated_trials_pass_the_check_again(poses):
         verdict = checker(trial)
         assert verdict, verdict.message
         assert np.all(np.asarray(verdict.distractor_m) >= 0.08)
+
+
+# -- two-object tasks (thesis 5.1) -------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def stages():
+    return stage_poses(load_corpus("data/demos"))
+
+
+def _lego_tray(tray_xy, lego_xy=(0.5, -0.12)):
+    return parse_trial({"id": "lego_tray-x", "task": "lego_tray", "objects": [
+        {"name": "lego", "position": [*lego_xy, 0.45]}, {"name": "tray", "position": [*tray_xy, 0.45]}]})
+
+
+def test_each_stage_object_is_checked_from_its_own_context_pose(stages, poses):
+    assert stages["lego_tray"].shape == (2, 4, 4) and stages["lego"].shape == (1, 4, 4)
+    np.testing.assert_array_equal(stages["lego_tray"][0], poses["lego_tray"])
+    fair = check_trial(_lego_tray((0.47, 0.1)), stages)
+    assert fair and fair.scripted and len(fair.stage_pixels) == 2 and min(fair.stage_pixels) > 500
+    assert fair.pixels == fair.stage_pixels[0]
+    # the tray 24 cm beyond where the second stage's context looked: on the table, out of view
+    away = check_trial(_lego_tray((0.5, 0.32)), stages, scripted=False)
+    assert not away and "out of view: the tray" in away.message and "stage 1" in away.message
+    assert check_trial(_lego_tray((0.5, 0.32)), poses, scripted=False)  # one pose: the lego only
+
+
+def test_generated_two_object_trials_pass_the_check_again(stages):
+    checker = Checker(stages)
+    suite = generate_suite(seed=9, trials=3, tasks=["lego_tray", "ball_tray", "lego_jenga"],
+                           distractors=1.0, check=checker)
+    for trial in suite:
+        verdict = checker(trial)
+        assert verdict and verdict.scripted, verdict.message
+        assert len(verdict.stage_pixels) == 2 and np.all(np.asarray(verdict.distractor_m) >= 0.08)
