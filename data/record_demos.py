@@ -1,4 +1,5 @@
-"""Record the five demonstrations of the thesis, one per task, into data/demos/<task>/.
+"""Record the demonstrations, one per task, into data/demos/<task>/: the thesis's five and the
+three two-object tasks of thesis 5.1 (lego_tray, ball_tray, lego_jenga).
 
 Each demonstration was made at the recorder panel (litebot.widgets.recorder_panel) by looking
 at the wrist and over-the-shoulder pictures; RECIPES below are the presses that made them, so
@@ -12,6 +13,13 @@ A recipe starts with the start pose the context is captured from ("start x y hei
 hand looking straight down, the wrist camera's axis through table point (x, y), the end
 effector at ``height`` metres, turned ``yaw`` degrees). The scenes are data/suites/demos.json.
 Nothing here reads an object's pose.
+
+A two-object recipe has two stages (thesis 5.1): the first picks its object and lifts it; then
+the hand moves, the object held, to where the wrist camera looks straight down at the second
+object, and "cut" captures the second stage's context there; the second stage lowers the held
+object onto or into the second, opens the gripper and lifts away. After recording, each
+demonstration is replayed in a fresh copy of its scene and its task's check
+(litebot.sim.tasks.check) is run.
 """
 
 from __future__ import annotations
@@ -28,10 +36,30 @@ sys.path.insert(0, str(HERE.parent))
 
 from litebot.demo import load, save  # noqa: E402
 from litebot.record import Recorder, perform, replay  # noqa: E402
-from litebot.scenes import load_suite  # noqa: E402
+from litebot.scenes import load_suite, task_objects  # noqa: E402
 
 IMAGE_SIZE = 512  # our default context size (the thesis used 1024): 4x fewer pixels to match
 RENDERER = "egl"
+
+# The first stage of a two-object recipe: the pick of the lego recipe, or of the ball recipe
+# lifted to 0.59 m as well, from a start pose above the object.
+LEGO_PICK = ["context", "step 0.02", "+x*3", "-z*2", "keyframe", "step 0.04", "-z*3", "keyframe",
+             "gripper", "keyframe", "step 0.05", "+z*3", "keyframe"]
+BALL_PICK = ["context", "step 0.02", "+x*3", "-z*2", "keyframe", "step 0.035", "-z*3", "keyframe",
+             "gripper", "keyframe", "step 0.045", "+z*3", "keyframe"]
+
+
+def _two_stage(pick, view, lower):
+    """A two-object recipe (thesis 5.1): the first stage's ``pick`` (the object lifted to 0.59
+    m), the jogs to where the wrist camera looks straight down at the second object (``view``;
+    the object held shows at the image's bottom edge, 2.5 % of the frame for the lego and 7 %
+    for the ball), "cut" there for the second stage's context, then the hand 6 cm on over the
+    second object's centre, ``lower`` until the held object's bottom is ~1 cm above the tray's
+    floor or the block's top, let go and lift 15 cm away. The poses were read once from the
+    scene with a scratch script, as the depth image gave the other recipes'."""
+    return (pick + view + ["cut", "step 0.02", "+x*3", "keyframe"] + lower
+            + ["keyframe", "gripper", "keyframe", "step 0.05", "+z*3", "keyframe"])
+
 
 RECIPES = {
     # a small brick, wholly in view: from above, fingers across its x faces; lift 15 cm
@@ -79,6 +107,35 @@ RECIPES = {
         "presses": ["context", "gripper", "turn 15", "+yaw*6", "step 0.02", "+x*3", "keyframe",
                     "step 0.03", "-z*3", "keyframe", "step 0.02", "+x*4", "keyframe"],
     },
+    # Two objects, two stages (thesis 5.1): _two_stage below.
+    "lego_tray": {
+        "start": (0.5, -0.12, 0.6, 0.0),
+        "notes": "Lego brick into the tray, two stages: grasped from above across its x faces and "
+                 "lifted 15 cm; the second stage's context looks straight down at the tray from "
+                 "0.59 m with the brick held; lowered to 1 cm above the tray's floor, let go, "
+                 "the hand lifted 15 cm.",
+        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*3", "step 0.05", "+y*4"],
+                              ["step 0.05", "-z*2", "step 0.01", "-z*3"]),
+    },
+    "ball_tray": {
+        "start": (0.5, 0.12, 0.6, 0.0),
+        "notes": "Ball into the tray, two stages: grasped across its centre and lifted 13.5 cm; "
+                 "the second stage's context looks straight down at the tray from 0.59 m with "
+                 "the ball held; lowered to 1 cm above the tray's floor, let go, the hand "
+                 "lifted 15 cm.",
+        "presses": _two_stage(BALL_PICK, ["step 0.02", "-x*3", "step 0.05", "-y*4"],
+                              ["step 0.04", "-z*3"]),
+    },
+    # the block lies along y (yaw 90 deg): the brick slides along it in the fingers, not across
+    "lego_jenga": {
+        "start": (0.48, 0.14, 0.6, 0.0),
+        "notes": "Lego brick onto the jenga block, two stages: grasped from above across its x "
+                 "faces and lifted 15 cm; the second stage's context looks straight down at the "
+                 "block from 0.59 m with the brick held; lowered to 1 cm above the block's top, "
+                 "let go, the hand lifted 15 cm.",
+        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*4", "step 0.05", "-y*4"],
+                              ["step 0.05", "-z*2", "step 0.01", "-z"]),
+    },
 }
 
 
@@ -95,7 +152,7 @@ def record(task: str, trial, renderer: str, image_size: int, pictures: Path | No
             raise SystemExit(f"{task}: start pose out of reach: {recorder.message}")
         for line in recipe["presses"]:
             perform(recorder, line)
-            if pictures is not None and line in ("context", "keyframe"):
+            if pictures is not None and line in ("context", "keyframe", "cut"):
                 _pictures(world, pictures, f"{task}_{len(recorder.keyframes):02d}_{line}")
         notes = (f"{recipe['notes']} Start pose: wrist camera axis through table point ({x}, {y}) m, "
                  f"end effector at z = {height} m, yaw {yaw_deg} deg. Recorded by data/record_demos.py "
@@ -119,7 +176,7 @@ def check_replay(demo, trial, renderer: str, table: str = "wood") -> str:
     from litebot.sim.tasks import check, rest_height
 
     with World.from_trial(trial, image_size=64, renderer=renderer, table=table) as world:
-        rest_height(world, demo.task)  # the check measures the lift from here
+        rest_height(world, task_objects(demo.task)[0])  # a pick check measures the lift from here
         replay(demo, world)
         outcome = check(world, demo.task)
     return f"{'OK  ' if outcome else 'FAIL'} {outcome.message}"
@@ -145,7 +202,7 @@ def main(argv=None) -> int:
         trial = suite[f"{task}-demo"]
         demo = record(task, trial, args.renderer, args.size, args.pictures, args.table)
         folder = save(demo, args.out / task)
-        line = f"{task:7s} K={len(demo)} {demo.meta.renderer} {demo.meta.image_size[0]}x{demo.meta.image_size[1]}"
+        line = f"{task:10s} K={len(demo)} S={len(demo.stages)} {demo.meta.renderer} {demo.meta.image_size[0]}x{demo.meta.image_size[1]}"
         if not args.no_check:
             verdict = check_replay(load(folder), trial, args.renderer, args.table)
             failed += verdict.startswith("FAIL")

@@ -1,6 +1,7 @@
 """Demonstrations on disk: round trips, every corruption named by file and field, interrupted
-saves, corpora that report what they skip, the five recorded demonstrations, and the stages of a
-multi-stage demonstration (thesis 5.1): where they split, their files, format versions 1 and 2."""
+saves, corpora that report what they skip, the eight recorded demonstrations (the thesis's five,
+and three two-object tasks in two stages), and the stages of a multi-stage demonstration (thesis
+5.1): where they split, their files, format versions 1 and 2."""
 
 import json
 import os
@@ -18,6 +19,7 @@ from litebot.rotations import pose_to_matrix
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 TASKS = ("lego", "mug", "ball", "jenga", "domino")
+TWO_OBJECT = ("lego_tray", "ball_tray", "lego_jenga")
 
 
 def _down(position, yaw=0.0):
@@ -299,24 +301,43 @@ def test_corpus_of_good_demos_is_silent(tmp_path):
         dm.load_corpus(tmp_path / "missing")
 
 
-# -- the five recorded demonstrations ----------------------------------------------------------
+# -- the eight recorded demonstrations ---------------------------------------------------------
 
-def test_the_five_demonstrations_load_and_agree_with_their_metadata():
+def test_the_eight_demonstrations_load_and_agree_with_their_metadata():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         corpus = dm.load_corpus(DATA / "demos")
-    assert sorted(corpus.names) == sorted(TASKS)
+    assert sorted(corpus.names) == sorted(TASKS + TWO_OBJECT)
     for demo in corpus:
         assert demo.task == demo.name
         assert demo.meta.renderer == demo.context.renderer == "egl"
         assert demo.meta.image_size == (512, 512) == demo.context.size
-        assert 3 <= len(demo) <= 6
+        assert 3 <= len(demo) <= 6 if demo.task in TASKS else len(demo) == 8
         np.testing.assert_allclose(np.linalg.norm(demo.keyframes[:, 3:7], axis=1), 1.0, atol=1e-9)
         assert set(demo.gripper.tolist()) <= {0, 1}
         # the context was taken looking straight down from high above the table
         assert demo.context.X_WE[2, 3] > 0.54 and demo.context.X_WC[2, 2] < -0.999
         assert demo.meta.extra["actions"][0]["do"] == "go_to"
         assert demo.meta.extra["trial"]["id"] == f"{demo.task}-demo"
+
+
+@pytest.mark.parametrize("task", TWO_OBJECT)
+def test_each_two_object_demonstration_has_two_stages(task):
+    """Stage 0 picks and lifts; stage 1, its context captured with the object held where the
+    camera looks down at the second object, lowers, lets go and lifts away (thesis 5.1)."""
+    demo = dm.load(DATA / "demos" / task)
+    assert [s.start for s in demo.stages] == [0, 4]
+    assert demo.gripper.tolist() == [0, 0, 1, 1, 1, 1, 0, 0]
+    assert list(demo.stage_range(0)) == [0, 1, 2, 3] and list(demo.stage_range(1)) == [4, 5, 6, 7]
+    second = demo.stages[1].context
+    assert second.size == demo.context.size and second.renderer == "egl"
+    assert second.X_WE[2, 3] == pytest.approx(0.59, abs=1e-3) and second.X_WC[2, 2] < -0.999
+    # the hand at the second stage's first keyframe is 6 cm on from where the camera looked (the
+    # context keeps the pose measured, within the arm's 1 mm of the one commanded)
+    np.testing.assert_allclose(demo.poses[4][:3, 3] - second.X_WE[:3, 3], [0.06, 0.0, 0.0], atol=1e-3)
+    assert (DATA / "demos" / task / "context-1.npz").exists()
+    assert demo.meta.extra["actions"][-1]["do"] == "keyframe"
+    assert sum(a["do"] == "cut_stage" for a in demo.meta.extra["actions"]) == 1
 
 
 # -- stages (thesis 5.1) -----------------------------------------------------------------------
@@ -454,7 +475,7 @@ def test_a_version_1_folder_loads_as_one_stage(saved):
 
 
 def test_the_shipped_version_1_demonstrations_are_one_stage_and_save_as_version_2(tmp_path):
-    for path in sorted((DATA / "demos").iterdir()):
+    for path in (DATA / "demos" / task for task in TASKS):  # the five, recorded before stages
         assert json.loads((path / "demo.json").read_text())["format_version"] == 1, path
         demo = dm.load(path)
         assert demo.meta.format_version == 1

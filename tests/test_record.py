@@ -1,6 +1,7 @@
 """The recorder (thesis 3.1.2) on a small simulated world and on a fake arm, its stages (thesis
 5.1: a new context at each gripper change, or where the demonstrator cuts), and the replay of the
-five demonstrations in their own scenes: each must pass its task's check."""
+eight demonstrations in their own scenes (the five of the thesis, and the three two-object tasks,
+each recorded in two stages): each must pass its task's check."""
 
 from pathlib import Path
 
@@ -9,14 +10,13 @@ import pytest
 
 from litebot import record as rec
 from litebot.demo import load, load_corpus, save, split_stages
-from litebot.scenes import load_suite
+from litebot.scenes import TASK_NAMES, load_suite, task_objects
 
 from litebot.sim import World, start_pose  # noqa: E402
 from litebot.sim.tasks import check, rest_height  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SUITE = load_suite(DATA / "suites" / "demos.json")
-TASKS = ("lego", "mug", "ball", "jenga", "domino")
 
 
 @pytest.fixture(scope="module")
@@ -294,12 +294,13 @@ def test_perform_reads_steps_and_repeats(recorder):
         rec.perform(recorder, "jump")
 
 
-# -- the five demonstrations, replayed in their own scenes -------------------------------------
+# -- the eight demonstrations, replayed in their own scenes ------------------------------------
 
 def _replay_in_scene(demo):
     # no pictures needed, and the module's world holds this process's EGL renderer
     with World.from_trial(SUITE[f"{demo.task}-demo"], image_size=64, renderer="tiny") as world:
-        rest_height(world, demo.task)  # the pick check measures the lift from the resting height
+        # a pick check measures the lift from the resting height
+        rest_height(world, task_objects(demo.task)[0])
         result = rec.replay(demo, world, steps=200)
         return result, check(world, demo.task)
 
@@ -312,9 +313,9 @@ def replays():
 
 def test_each_demonstration_replays_to_success(replays):
     outcomes = {task: outcome for task, (_, _, outcome) in replays.items()}
-    assert sorted(outcomes) == sorted(TASKS)
+    assert sorted(outcomes) == sorted(TASK_NAMES)
     failed = {t: o.message for t, o in outcomes.items() if not o}
-    assert not failed, f"{5 - len(failed)} of 5 replays succeeded; failed: {failed}"
+    assert not failed, f"{len(outcomes) - len(failed)} of {len(outcomes)} replays succeeded; failed: {failed}"
     for _, result, _ in replays.values():
         assert np.all(result.errors_m < 5e-3)  # every keyframe reached within 5 mm
 
