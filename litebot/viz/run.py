@@ -9,6 +9,7 @@ from typing import Callable, List, Optional
 import numpy as np
 
 from ..demo import keyframes_to_poses
+from ..robot import capture as robot_capture
 from ..rotations import matrix_to_quat, pose_to_matrix, quat_slerp
 
 
