@@ -109,31 +109,31 @@ RECIPES = {
     },
     # Two objects, two stages (thesis 5.1): _two_stage below.
     "lego_tray": {
-        "start": (0.5, -0.12, 0.6, 0.0),
+        "start": (0.45, -0.22, 0.6, 0.0),
         "notes": "Lego brick into the tray, two stages: grasped from above across its x faces and "
                  "lifted 15 cm; the second stage's context looks straight down at the tray from "
                  "0.59 m with the brick held; lowered to 1 cm above the tray's floor, let go, "
                  "the hand lifted 15 cm.",
-        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*3", "step 0.05", "+y*4"],
+        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*3", "step 0.04", "+y*6"],
                               ["step 0.05", "-z*2", "step 0.01", "-z*3"]),
     },
     "ball_tray": {
-        "start": (0.5, 0.12, 0.6, 0.0),
+        "start": (0.45, 0.22, 0.6, 0.0),
         "notes": "Ball into the tray, two stages: grasped across its centre and lifted 13.5 cm; "
                  "the second stage's context looks straight down at the tray from 0.59 m with "
                  "the ball held; lowered to 1 cm above the tray's floor, let go, the hand "
                  "lifted 15 cm.",
-        "presses": _two_stage(BALL_PICK, ["step 0.02", "-x*3", "step 0.05", "-y*4"],
+        "presses": _two_stage(BALL_PICK, ["step 0.02", "-x*3", "step 0.04", "-y*6"],
                               ["step 0.04", "-z*3"]),
     },
     # the block lies along y (yaw 90 deg): the brick slides along it in the fingers, not across
     "lego_jenga": {
-        "start": (0.48, 0.14, 0.6, 0.0),
+        "start": (0.42, 0.22, 0.6, 0.0),
         "notes": "Lego brick onto the jenga block, two stages: grasped from above across its x "
                  "faces and lifted 15 cm; the second stage's context looks straight down at the "
                  "block from 0.59 m with the brick held; lowered to 1 cm above the block's top, "
                  "let go, the hand lifted 15 cm.",
-        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*4", "step 0.05", "-y*4"],
+        "presses": _two_stage(LEGO_PICK, ["step 0.02", "-x*2", "step 0.04", "-y*6"],
                               ["step 0.05", "-z*2", "step 0.01", "-z"]),
     },
 }

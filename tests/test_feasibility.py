@@ -48,7 +48,7 @@ def stages():
     return stage_poses(load_corpus("data/demos"))
 
 
-def _lego_tray(tray_xy, lego_xy=(0.5, -0.12)):
+def _lego_tray(tray_xy, lego_xy=(0.45, -0.22)):
     return parse_trial({"id": "lego_tray-x", "task": "lego_tray", "objects": [
         {"name": "lego", "position": [*lego_xy, 0.45]}, {"name": "tray", "position": [*tray_xy, 0.45]}]})
 
@@ -56,13 +56,13 @@ def _lego_tray(tray_xy, lego_xy=(0.5, -0.12)):
 def test_each_stage_object_is_checked_from_its_own_context_pose(stages, poses):
     assert stages["lego_tray"].shape == (2, 4, 4) and stages["lego"].shape == (1, 4, 4)
     np.testing.assert_array_equal(stages["lego_tray"][0], poses["lego_tray"])
-    fair = check_trial(_lego_tray((0.47, 0.1)), stages)
+    fair = check_trial(_lego_tray((0.42, 0.05)), stages)
     assert fair and fair.scripted and len(fair.stage_pixels) == 2 and min(fair.stage_pixels) > 500
     assert fair.pixels == fair.stage_pixels[0]
-    # the tray 24 cm beyond where the second stage's context looked: on the table, out of view
-    away = check_trial(_lego_tray((0.5, 0.32)), stages, scripted=False)
+    # the tray 26 cm beyond where the second stage's context looked: on the table, out of view
+    away = check_trial(_lego_tray((0.45, 0.28)), stages, scripted=False)
     assert not away and "out of view: the tray" in away.message and "stage 1" in away.message
-    assert check_trial(_lego_tray((0.5, 0.32)), poses, scripted=False)  # one pose: the lego only
+    assert check_trial(_lego_tray((0.45, 0.28)), poses, scripted=False)  # one pose: the lego only
 
 
 def test_generated_two_object_trials_pass_the_check_again(stages):

@@ -88,6 +88,6 @@ def test_the_tray_fits_the_scene_and_settles():
     with _scene("lego_tray") as w:
         X_WT = w.object_pose("tray")
         assert abs(X_WT[2, 3] - TABLE_TOP_Z) < 0.005  # on the table, not hanging at 0.45 m
-        np.testing.assert_allclose(X_WT[:2, 3], [0.5, 0.08], atol=1e-3)
+        np.testing.assert_allclose(X_WT[:2, 3], [0.45, 0.02], atol=1e-3)
         import pybullet as p
         assert p.getDynamicsInfo(w.objects["tray"].body, -1, physicsClientId=w.client)[0] == 0.3
