@@ -22,10 +22,20 @@ NAMES = ("lego", "mug", "ball", "jenga", "domino")
 
 @pytest.fixture(scope="module")
 def corpus_dir(tmp_path_factory):
-    """A copy of data/demos, so that cached embeddings never land in the repository."""
+    """A copy of the thesis's five of data/demos (the tests below are about them), so that cached
+    embeddings never land in the repository."""
     out = tmp_path_factory.mktemp("corpus") / "demos"
-    shutil.copytree(DEMOS, out)
+    for name in NAMES:
+        shutil.copytree(DEMOS / name, out / name, ignore=shutil.ignore_patterns("embeddings"))
     return out
+
+
+@pytest.fixture(scope="module")
+def all_demos(tmp_path_factory):
+    """A copy of all of data/demos: the five and the two-object ones (thesis 5.1)."""
+    out = tmp_path_factory.mktemp("all") / "demos"
+    shutil.copytree(DEMOS, out, ignore=shutil.ignore_patterns("embeddings"))
+    return load_corpus(out)
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +69,16 @@ def test_classical_picks_the_table_4_1_demo(corpus, lives, name, pose):
     assert r.best == name, f"{name} from the {pose} pose: {list(zip(r.names, r.scores.round(2)))}"
     assert r.method == "classical" and len(r) == len(NAMES)
     assert np.all(np.diff(r.scores) <= 0)
+
+
+@pytest.mark.parametrize("pose", ["demo", "look"])
+@pytest.mark.parametrize("name", NAMES)
+def test_the_two_object_demonstrations_do_not_take_the_table_4_1_scenes(all_demos, lives, name, pose):
+    """lego_tray, ball_tray and lego_jenga begin with a lego or a ball, 27-28 cm from where the
+    single-object demonstrations have them: Table 4.1's live scenes still retrieve their own."""
+    assert len(all_demos) == 8
+    r = retrieve(all_demos, lives[name, pose])
+    assert r.best == name, f"{name} from the {pose} pose: {list(zip(r.names, r.scores.round(2)))}"
 
 
 def test_distractor_beside_the_mug(corpus, lives):
@@ -174,7 +194,7 @@ def test_a_line_of_parts_is_placed_by_its_part_nearest_the_demonstration():
     assert prox[0, 0] > 0.99 and prox[1, 0] < 0.4
 
 
-def test_a_domino_line_among_two_distractors_is_the_task():
+def test_a_domino_line_among_two_distractors_is_the_task(corpus):
     """A domino line moved 5 cm (its first domino) between a mug and a jenga block that each
     stand 13-14 cm from their own demonstrations' places (a scene of our own): the mug looks
     more like its demonstration than the line seen whole looks like its close-up, and with the
@@ -183,7 +203,6 @@ def test_a_domino_line_among_two_distractors_is_the_task():
     from litebot.scenes import parse_trial
     from litebot.sim import World
 
-    corpus = load_corpus("data/demos")
     trial = parse_trial({"id": "domino-among", "task": "domino", "objects": [
         {"name": "domino", "position": [0.47, -0.04, 0.455], "euler": [0, 0, -1.0]}],
         "distractors": [{"name": "mug", "position": [0.63, 0.01, 0.45]},
