@@ -40,7 +40,8 @@ PROP_NAMES = ("tray",)
 #: ids such as ``lego_tray-3`` readable.
 MULTISTAGE_TASKS = {"lego_tray": ("lego", "tray"), "ball_tray": ("ball", "tray"),
                     "lego_jenga": ("lego", "jenga")}
-#: The five single-object tasks, each named after the object it manipulates, then the two-object ones.
+#: The five single-object tasks, each named after the object it manipulates, then the two-object
+#: ones.
 TASK_NAMES = OBJECT_NAMES + tuple(MULTISTAGE_TASKS)
 #: Objects with no demonstration, for clutter: pybullet_data's duck, teddy, 5 cm cube and 6 cm
 #: sphere (the ball's mesh untinted), and ``random-000`` .. ``random-999`` for its random shapes.
@@ -124,7 +125,8 @@ class Trial:
     def targets(self) -> Tuple[ObjectSpec, ...]:
         """The objects the task manipulates, one per stage (:func:`task_objects`): the first
         object of each name."""
-        return tuple(next(o for o in self.objects if o.name == name) for name in task_objects(self.task))
+        return tuple(next(o for o in self.objects if o.name == name)
+                     for name in task_objects(self.task))
 
     def to_json(self) -> dict:
         out = {"id": self.id, "task": self.task, "objects": [o.to_json() for o in self.objects],

@@ -95,8 +95,8 @@ def _gaps(trial: Trial) -> tuple:
     out = []
     for d in trial.distractors + trial.clutter:
         gaps = [np.hypot(*np.subtract(d.position[:2], first.position[:2]))]
-        gaps += [np.hypot(*np.subtract(d.position[:2], o.position[:2])) - HALF_SIZE_M.get(o.name, 0.0)
-                 for o in others]
+        gaps += [np.hypot(*np.subtract(d.position[:2], o.position[:2]))
+                 - HALF_SIZE_M.get(o.name, 0.0) for o in others]
         out.append(round(float(min(gaps)), 3))
     return tuple(out)
 

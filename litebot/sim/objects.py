@@ -6,10 +6,12 @@ Meshes and colours are kept as shipped: they are the benchmark the thesis was me
 the inertia is corrected: the shipped files give a 25 g domino an inertia of 1 kg m^2, which would
 make it topple in slow motion; we set the inertia of each body's own collision shape.
 
-The tray is ``tray/traybox.urdf`` made to fit the scene (:data:`TRAY_SCALE`, :data:`TRAY_MASS_KG`):
-as shipped it is 60 x 60 cm, wider than the 50 cm strip of table the arm reaches pointing down
-(x from 0.3 to about 0.62 m), and it has no mass, which PyBullet reads as static: dropped at
-0.45 m it would hang in the air where it was dropped and never move when pushed.
+The tray is one more of the simulator's built-in objects (thesis 5.5: the test suite is limited by
+the objects the package ships), ``tray/traybox.urdf`` made to fit the scene (:data:`TRAY_SCALE`,
+:data:`TRAY_MASS_KG`): as shipped it is 60 x 60 cm, far wider than the 32 cm strip of table the
+arm reaches pointing down (x from 0.3 to about 0.62 m), and it has no mass, which PyBullet reads
+as static: dropped at 0.45 m it would hang in the air where it was dropped and never move when
+pushed.
 """
 
 from __future__ import annotations

@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
+from ..camera import transform_points
+from ..rotations import invert_pose
 from ..scenes import MULTISTAGE_TASKS, TASK_NAMES
 from .objects import tray_geometry
 from .panda import FINGER_JOINTS
@@ -110,11 +112,6 @@ def _settled(world: World, settle_s: float) -> None:
     world.step(int(settle_s / world.time_step))
 
 
-def _in_frame(X_WB: np.ndarray, p_W) -> np.ndarray:
-    """A world point in body B's frame: ``p_B = X_WB^-1 p_W``."""
-    return X_WB[:3, :3].T @ (np.asarray(p_W, dtype=float) - X_WB[:3, 3])
-
-
 def check_in_tray(world: World, task: str, name: str, settle_s: float = SETTLE_S) -> TaskOutcome:
     """``name`` lies in the tray: after ``settle_s`` seconds its centre, in the tray's frame, is
     inside the floor's square and below the rim (:func:`litebot.sim.objects.tray_geometry`), and
@@ -125,7 +122,8 @@ def check_in_tray(world: World, task: str, name: str, settle_s: float = SETTLE_S
     """
     _settled(world, settle_s)
     tray = tray_geometry()
-    p_TO = _in_frame(world.object_pose("tray"), world.object_pose(name)[:3, 3])
+    X_TW = invert_pose(world.object_pose("tray"))
+    p_TO = transform_points(X_TW, world.object_pose(name)[:3, 3])[0]
     inside = bool(np.all(np.abs(p_TO[:2]) <= tray.inner_half_m))
     below = bool(p_TO[2] < tray.rim_z)
     held = _between_fingers(world, world.objects[name].body)
@@ -163,7 +161,7 @@ def check_on_top(world: World, task: str, name: str, base: str,
     half_B, half_O = _box_half_extents(world, base), _box_half_extents(world, name)
     up = int(np.argmax(np.abs(X_WB[2, :3])))  # the base's own axis nearest the vertical
     across = [i for i in range(3) if i != up]
-    p_BO = _in_frame(X_WB, X_WO[:3, 3])
+    p_BO = transform_points(invert_pose(X_WB), X_WO[:3, 3])[0]
     over = bool(np.all(np.abs(p_BO[across]) <= half_B[across]))
     top_z = X_WB[2, 3] + np.abs(X_WB[2, :3]) @ half_B
     bottom_z = X_WO[2, 3] - np.abs(X_WO[2, :3]) @ half_O
