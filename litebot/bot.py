@@ -469,24 +469,39 @@ class LiteBot:
         """Rank the ``config.confirm_top`` leaders of a classical ``ranking`` again on second
         looks (:func:`litebot.retrieval.confirm`), the leader's last: each from its start pose
         moved by how far the first look saw its object moved (:meth:`second_look_pose`; from
-        the start pose itself where that is out of the arm's reach). A pose the arm refuses
-        all the same is left out (its demonstration keeps its first-look place after the
-        others)."""
-        names = ranking.names[:max(0, self.config.confirm_top)]
+        the start pose itself where that is out of the arm's reach); a demonstration of
+        several stages from each of its stages' context poses, so that it is chosen only where
+        all its objects stand (:func:`litebot.retrieval.stage_score`). Which are looked at:
+        :func:`leaders`. A pose the arm refuses all the same is left out (its demonstration
+        keeps its first-look place after the others)."""
+        names = leaders(ranking, self.demos, self.config.confirm_top)
         if len(names) < 2:
             return ranking
         from .retrieval import confirm
 
         views, shifts = {}, (ranking.detail or {}).get("shift", {})
         for name in reversed(names):
-            X = self.second_look_pose(name, shifts.get(name))
-            if not check_reach(robot, X):
-                X = self.demos[name].context.X_WE
-            try:
-                robot.move_to(X)
-            except MoveRefused:
+            # a demonstration of several stages is looked at from each later stage's context
+            # pose too (its other objects must stand there), its first stage last
+            # (from the stages' own context poses, unshifted: the first look's shift may come
+            # from another stage's object, and each stage's object is in view of its context
+            # pose in every scene the generator draws, litebot.sim.feasibility)
+            stages = self.demos[name].stages if self.config.realign_stages else ()
+            looks = [self.second_look_pose(name, shifts.get(name) if len(stages) < 2 else None)]
+            looks += [np.asarray(st.context.X_WE, dtype=float) for st in stages[1:]]
+            seen = [None] * len(looks)
+            for k in [*range(1, len(looks)), 0]:
+                X = looks[k]
+                if k == 0 and not check_reach(robot, X):
+                    X = self.demos[name].context.X_WE
+                try:
+                    robot.move_to(X)
+                except MoveRefused:
+                    break
+                seen[k] = robot.capture()
+            if any(v is None for v in seen):
                 continue
-            views[name] = robot.capture()
+            views[name] = seen[0] if len(seen) == 1 else tuple(seen)
         return confirm(self.corpus, ranking, views) if views else ranking
 
     def second_look_pose(self, name: str, shift=None) -> np.ndarray:
@@ -687,6 +702,20 @@ def _run_result(runs: list, notes: list, timings: dict, base: dict) -> RunResult
     return RunResult(last.status, message, align=first.align, offset=first.offset,
                      trajectory=np.concatenate(trajectories) if trajectories else None,
                      execution=execution, timings=timings, reach=reach, stages=tuple(runs), **base)
+
+
+def leaders(ranking, demos: dict, top: int) -> list:
+    """The demonstrations :meth:`LiteBot.confirm` looks at again: the ``top`` first of
+    ``ranking``, and when one of them has several stages, the best-ranked one of a single stage
+    besides. The look scores a demonstration of several stages on any of its objects
+    (:func:`litebot.retrieval.retrieve`), so one may lead on an object that a single task
+    shares (a jenga block), or on a distractor; the single task must stay in the running for
+    the second looks, which ask for every stage's object, to choose it."""
+    names = list(ranking.names[:max(0, top)])
+    if any(len(demos[n].stages) > 1 for n in names):
+        single = [n for n in ranking.names if n not in names and len(demos[n].stages) == 1]
+        names += single[:1]
+    return names
 
 
 def check_keyframes(robot: Robot, keyframes: np.ndarray) -> ReachCheck:

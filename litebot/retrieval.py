@@ -140,6 +140,11 @@ class RetrievalOptions:
         DINO: torch threads.
     write_cache : bool
         Store computed descriptors in each demonstration's folder.
+    stage_presence : float
+        A demonstration of several stages (thesis 5.1) is scored on every stage's context, in
+        the first look and the second (:func:`stage_score`): when each stage scores at least
+        this, the scores add up (the scene holds all its objects, so it explains more than one
+        of their single tasks); below it, the weakest counts (an object it needs is missing).
     """
 
     top_k: int = 3
@@ -155,6 +160,7 @@ class RetrievalOptions:
     arch: Optional[str] = None
     threads: Optional[int] = None
     write_cache: bool = True
+    stage_presence: float = 0.3
 
     def blob_options(self) -> dict:
         """The :func:`describe_blobs` keywords that were set (None ones keep its defaults)."""
@@ -619,8 +625,30 @@ def _entries(demos, folders, method, options: RetrievalOptions, recompute=False,
                                   stacklevel=3)
         else:
             stats["read"] += 1
+        if method == "classical" and len(getattr(demo, "stages", ())) > 1:
+            arrays = dict(arrays, later=[_stage_arrays(st.context, options)
+                                         for st in demo.stages[1:]])
         entries.append(arrays)
     return entries, stats
+
+
+#: A later stage's context is described with the held object's pixels left out: what is nearer
+#: the camera than this (metres; ``litebot.bot.Config.held_depth_m``'s default).
+HELD_DEPTH_M = 0.15
+
+_STAGE_ARRAYS: Dict[str, dict] = {}  # a later stage's blobs, by context hash and options
+
+
+def _stage_arrays(context: Observation, options: RetrievalOptions) -> dict:
+    """The blob descriptors of a later stage's ``context``, the held object left out (computed
+    once a process: a few demonstrations of several stages hold a few)."""
+    from .estimate import without_near
+
+    key = _key("classical", context, options)
+    if key not in _STAGE_ARRAYS:
+        blobs = describe_blobs(without_near(context, HELD_DEPTH_M), **options.blob_options())
+        _STAGE_ARRAYS[key] = {"colour": blobs.colour, "shape": blobs.shape}
+    return _STAGE_ARRAYS[key]
 
 
 def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False,
@@ -842,9 +870,11 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
     corpus : Corpus, list of Demonstration, str or Path
     ranking : Ranking
         From :func:`retrieve` with ``method="classical"``.
-    views : dict of str -> Observation
+    views : dict of str -> Observation or sequence of Observation
         A capture for each demonstration to re-rank, from its start pose (``context.X_WE``)
-        or near it.
+        or near it; for a demonstration of several stages, one per stage, each from its
+        stage's context pose (the first from near its start pose, as a single stage's),
+        combined by :func:`stage_score`.
     options : RetrievalOptions, optional
         ``near_m``, ``appearance_power``, ``cluster_m``, ``min_area_m2``, ``margin_m`` are
         read, as :func:`retrieve`.
@@ -856,7 +886,8 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
     Ranking
         The demonstrations of ``views`` first, by their second-look score (best first), then
         the rest in their first order with their first scores scaled below the last of those;
-        ``detail["confirm"]`` maps each looked-at name to its second-look score.
+        ``detail["confirm"]`` maps each looked-at name to its second-look score, and
+        ``detail["stage_scores"]`` a demonstration of several stages to each stage's.
     """
     if ranking.method != "classical":
         raise RetrievalError(f"confirm re-ranks a classical ranking, not {ranking.method!r}")
@@ -870,9 +901,18 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
     folders = _demo_folders(corpus) if isinstance(corpus, Corpus) else {}
     looked = [n for n in ranking.names if n in views]
     entries, _ = _entries([demos[n] for n in looked], folders, "classical", options)
-    second = {}
+    second, staged = {}, {}
     for name, entry in zip(looked, entries):
-        second[name] = _second_look(views[name], entry, demos[name].context, options)
+        view = views[name]
+        if isinstance(view, (list, tuple)):
+            stages = demos[name].stages
+            scores = [_second_look(view[0], entry, demos[name].context, options)] + [
+                _second_look(v, _compute("classical", st.context, options), st.context, options)
+                for v, st in zip(view[1:], stages[1:])]
+            staged[name] = scores
+            second[name] = stage_score(scores, options.stage_presence)
+        else:
+            second[name] = _second_look(view, entry, demos[name].context, options)
     first = sorted(looked, key=lambda n: -second[n])
     rest = [n for n in ranking.names if n not in views]
     floor = min(second.values()) if second else 1.0
@@ -883,8 +923,29 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
     seconds = dict(ranking.seconds, confirm=time.perf_counter() - t_start)
     detail = dict(ranking.detail or {}, confirm=second, first_look=dict(zip(ranking.names,
                                                                               map(float, ranking.scores))))
+    if staged:
+        detail["stage_scores"] = staged
     return Ranking(ranking.method, names, scores, seconds, _low_message("classical", names, scores),
                    detail)
+
+
+def stage_score(scores: Sequence[float], presence: float = 0.3) -> float:
+    """A demonstration's score from its stages' ``scores`` (the first stage's first): their
+    sum when every stage scores at least ``presence`` (each object it works on stands where it
+    should, so it explains more of the scene than any one of their single tasks), else the
+    weakest one (an object it needs is missing: below a single task's on any one of them).
+
+    Examples
+    --------
+    >>> stage_score([0.8])
+    0.8
+    >>> round(stage_score([0.8, 0.6]), 6), round(stage_score([0.8, 0.15]), 6)
+    (1.4, 0.15)
+    """
+    scores = [max(0.0, float(v)) for v in scores]
+    if len(scores) == 1:
+        return scores[0]
+    return sum(scores) if min(scores) >= presence else min(scores)
 
 
 def stack_entries(entries: List[dict]):
@@ -893,6 +954,25 @@ def stack_entries(entries: List[dict]):
     shape = np.concatenate([e["shape"] for e in entries]) if entries else np.zeros((0, len(SHAPE_FIELDS)))
     owner = np.concatenate([np.full(len(e["colour"]), i) for i, e in enumerate(entries)]).astype(int)
     return colour, shape, owner
+
+
+def _later_stage_scores(blobs: BlobDescriptor, entries: List[dict], first: np.ndarray,
+                        options: RetrievalOptions) -> Dict[int, list]:
+    """``{demo index: [first stage's score, later stages' ...]}`` of the shortlist, for the
+    demonstrations of several stages: each later stage's context blobs against the look's, as
+    :func:`shortlist_scores` scores a demonstration's (combined by :func:`stage_score`)."""
+    out = {}
+    for i, e in enumerate(entries):
+        later = e.get("later") or []
+        if not later:
+            continue
+        scores = [float(first[i])]
+        for st in later:
+            owner = np.zeros(len(st["colour"]), int)
+            scores.append(float(shortlist_scores(blobs, st["colour"], st["shape"], owner, 1,
+                                                 options.near_m, options.appearance_power)[0]))
+        out[i] = scores
+    return out
 
 
 def _classical(live, entries, seconds, options: RetrievalOptions):
@@ -904,9 +984,17 @@ def _classical(live, entries, seconds, options: RetrievalOptions):
     short, which = shortlist_scores(blobs, colour, shape, owner, len(entries),
                                     options.near_m, options.appearance_power,
                                     return_blobs=True)
+    staged = _later_stage_scores(blobs, entries, short, options)
+    for i, scores in staged.items():
+        # any of its objects in view brings a demonstration of several stages forward: the
+        # look from above the middle sees a small first object poorly (a lego brick at the
+        # view's edge), and the second looks, stage by stage, decide (stage_score)
+        short[i] = float(sum(scores))
     seconds["shortlist"] = time.perf_counter() - t0
     detail = {"shortlist": short.copy(), "live_blobs": blobs, "gms": {},
               "shift": _shifts(blobs, shape, owner, which)}
+    if staged:
+        detail["shortlist_stages"] = staged
     if not options.rerank or len(blobs) == 0:
         return short, detail
     t0 = time.perf_counter()

@@ -468,3 +468,18 @@ def test_check_view_names_a_blocked_an_empty_and_a_clear_view(corpus):
     far = np.full_like(obs.depth, obs.far)
     v = check_view(_replace(obs, depth=far))
     assert v.status == "view_empty" and "has depth beyond the held object" in v.message
+
+
+def test_the_leaders_looked_at_again_keep_a_single_task_in_the_running(corpus):
+    """A demonstration of several stages leads the look on any one of its objects; the best
+    single-stage one joins the second looks, which ask for every stage's object."""
+    from types import SimpleNamespace
+
+    from litebot.bot import leaders
+
+    demos = {"a": SimpleNamespace(stages=(1, 2)), "b": SimpleNamespace(stages=(1, 2)),
+             "c": SimpleNamespace(stages=(1,)), "d": SimpleNamespace(stages=(1,))}
+    ranking = SimpleNamespace(names=("a", "b", "c", "d"))
+    assert leaders(ranking, demos, 2) == ["a", "b", "c"]
+    assert leaders(SimpleNamespace(names=("c", "a", "d", "b")), demos, 2) == ["c", "a", "d"]
+    assert leaders(SimpleNamespace(names=("c", "d", "a")), demos, 2) == ["c", "d"]

@@ -75,10 +75,19 @@ def test_classical_picks_the_table_4_1_demo(corpus, lives, name, pose):
 @pytest.mark.parametrize("name", NAMES)
 def test_the_two_object_demonstrations_do_not_take_the_table_4_1_scenes(all_demos, lives, name, pose):
     """lego_tray, ball_tray and lego_jenga begin with a lego or a ball, 27-28 cm from where the
-    single-object demonstrations have them: Table 4.1's live scenes still retrieve their own."""
+    single-object demonstrations have them, and the look scores them on any of their objects
+    (the jenga block of lego_jenga): Table 4.1's live scenes keep their own demonstration among
+    the leaders LiteBot looks at again (litebot.bot.leaders: the first two, and the best single
+    task's when one of them has several stages), where the second looks decide."""
     assert len(all_demos) == 8
     r = retrieve(all_demos, lives[name, pose])
-    assert r.best == name, f"{name} from the {pose} pose: {list(zip(r.names, r.scores.round(2)))}"
+    stages = {d.name: len(d.stages) for d in all_demos}
+    leaders, rest = list(r.names[:2]), list(r.names[2:])
+    if any(stages[n] > 1 for n in leaders):
+        leaders += [n for n in rest if stages[n] == 1][:1]
+    assert name in leaders, f"{name} from the {pose} pose: {list(zip(r.names, r.scores.round(2)))}"
+    if stages[r.best] == 1:
+        assert r.best == name
 
 
 def test_distractor_beside_the_mug(corpus, lives):
@@ -282,7 +291,8 @@ def test_second_looks_find_the_jenga_block_beside_a_duck():
         first = bot.choose(world.capture())
         again = bot.confirm(world, first)
         X_end = world.ee_pose()
-    assert first.best == "mug" and first.names[1] == "jenga", first.names
+    # (lego_jenga, on its jenga block, may come between: litebot.bot.leaders keeps the jenga's)
+    assert first.best == "mug" and "jenga" in first.names[1:3], first.names
     assert again.best == "jenga" and again.detail["confirm"]["jenga"] > 2 * again.detail["confirm"]["mug"]
     X_mug = bot.second_look_pose("mug", first.detail["shift"]["mug"])
     np.testing.assert_allclose(X_end[:3, 3], X_mug[:3, 3], atol=0.002)
