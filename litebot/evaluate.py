@@ -76,7 +76,8 @@ FELL_OFF = "object fell off the table while settling"
 DEMO_SUITE = Path(__file__).resolve().parents[1] / "data" / "suites" / "demos.json"
 TRIAL_FIELDS = ("id", "task", "chosen_demo", "success", "translation_error_m", "rotation_error_deg",
                 "rotation_error_sym_deg", "matches", "iterations", "align_seconds", "total_seconds",
-                "failure", "status", "converged", "chosen_task", "held_start", "held_end", "cause")
+                "failure", "status", "converged", "chosen_task", "held_start", "held_end", "cause",
+                "stages")
 #: Why a trial failed (:func:`failure_cause`), in order of precedence: the first that applies.
 CAUSES = ("crashed", "wrong_demo", "unreachable", "not_converged", "wrong_pose", "grasp_missed",
           "dropped", "other")
@@ -213,7 +214,13 @@ def _read_result(result) -> dict:
             "align_seconds": float("nan") if align_s is None else float(align_s),
             "failure": None if result else f"{result.status}: {result.message}",
             "status": result.status,
-            "converged": None if result.align is None else bool(result.align.converged)}
+            "converged": None if result.align is None else bool(result.align.converged),
+            "stages": [{"status": st.status,
+                        "iterations": None if st.align is None else len(st.align.iterations),
+                        "converged": None if st.align is None else bool(st.align.converged),
+                        "align_seconds": (None if st.align is None
+                                          else float(st.align.align_seconds))}
+                       for st in getattr(result, "stages", ())]}
 
 
 def failure_cause(record: dict) -> Optional[str]:
@@ -224,8 +231,8 @@ def failure_cause(record: dict) -> Optional[str]:
     wins, in the order of :data:`CAUSES`: a crash says nothing reliable about the rest; the wrong
     demonstration makes every later figure meaningless; ``unreachable`` (status ``unreachable``:
     a keyframe refused before anything moved, or ``execute_failed``: one refused on the way) is
-    what the robot itself reported; an alignment that failed or stopped unconverged
-    (``not_converged``) comes before a converged one whose pose error is beyond
+    what the robot itself reported; an alignment that failed or stopped unconverged, or a later
+    stage whose view showed nothing to align to (``not_converged``) comes before a converged one whose pose error is beyond
     :data:`WRONG_POSE_M` or :data:`WRONG_POSE_DEG` (``wrong_pose``). A pick task that got that
     far failed at the grasp: ``grasp_missed`` when the object was not between the fingers as the
     check's hold began, ``dropped`` when it was and the check failed all the same (let go during
@@ -257,7 +264,7 @@ def failure_cause(record: dict) -> Optional[str]:
         return "wrong_demo"
     if status in ("unreachable", "execute_failed"):
         return "unreachable"
-    if status == "align_failed" or record.get("converged") is False:
+    if status in ("align_failed", "view_blocked", "view_empty") or record.get("converged") is False:
         return "not_converged"
     d, theta = record.get("translation_error_m"), record.get("rotation_error_sym_deg")
     if (_finite(d) and d > WRONG_POSE_M) or (_finite(theta) and theta > WRONG_POSE_DEG):
@@ -413,7 +420,7 @@ def _run_bot(corpus, config, robot, task: str, factory) -> tuple:
     except Exception as e:  # the thesis's rule (4.2): a robot that cannot go on did not move
         return ({"chosen_demo": "", "offset": None, "matches": 0, "iterations": 0,
                  "align_seconds": float("nan"), "failure": f"{type(e).__name__}: {e}",
-                 "status": "crashed", "converged": None}, traceback.format_exc())
+                 "status": "crashed", "converged": None, "stages": []}, traceback.format_exc())
 
 
 def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, out: dict) -> None:
@@ -435,6 +442,8 @@ def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, 
                           X_WO_live))
     if out["traceback"] is None:
         outcome = world.check(trial.task)
+        record["stages"] = stage_records(got.get("stages") or [], bool(outcome),
+                                         _moved_m(world, picked, X_WO_live), len(task_objects(trial.task)))
         record["success"] = bool(outcome)
         record["held_start"] = outcome.details.get("held_start")
         record["held_end"] = outcome.details.get("held")
@@ -442,6 +451,46 @@ def _run_in_world(world, trial: Trial, config, corpus, settings: TrialSettings, 
                                                   else f"{got['failure']}; {outcome.message}")
     else:
         record["failure"] = got["failure"]
+
+
+#: A two-object task's first stage succeeded when its object left where it rested by this much
+#: (metres): it was picked and carried (the second stage's success is the task's own check).
+CARRIED_M = 0.05
+
+
+def _moved_m(world, name: str, X_WO_before: np.ndarray) -> float:
+    """How far object ``name`` stands from where it stood before the run, metres (ground truth:
+    the simulator's side of evaluation)."""
+    return float(np.linalg.norm(world.object_pose(name)[:3, 3] - np.asarray(X_WO_before)[:3, 3]))
+
+
+def stage_records(stages: Sequence[dict], success: bool, moved_m: float, n_stages: int) -> list:
+    """Each stage of a trial with its ground-truth ``success``: the whole task's for the last
+    stage; for an earlier one (a two-object task's pick) whether its object was carried
+    :data:`CARRIED_M` or more from where it rested, or the task succeeded. A stage the run
+    never reached is recorded with status ``"not_reached"`` and no success.
+
+    Parameters
+    ----------
+    stages : list of dict
+        The run's, as :func:`_read_result` reads them (``status``, ``iterations``, ...).
+    success : bool
+        The task's check.
+    moved_m : float
+        How far the first stage's object moved, metres.
+    n_stages : int
+        The task's stages (its objects).
+    """
+    out = []
+    for i in range(n_stages):
+        st = dict(stages[i]) if i < len(stages) else {"status": "not_reached", "iterations": None,
+                                                       "converged": None, "align_seconds": None}
+        if i == n_stages - 1:
+            st["success"] = bool(success)
+        else:
+            st["success"] = bool(success or moved_m >= CARRIED_M)
+        out.append(st)
+    return out
 
 
 def demo_object_poses(demo_suite=DEMO_SUITE, tasks=TASK_NAMES,
@@ -479,6 +528,15 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
             "trials": len(rows),
             "failures": failure_breakdown(rows),
         }
+        staged = [r.get("stages") or [] for r in rows]
+        if any(len(st) > 1 for st in staged):
+            n = max(len(st) for st in staged)
+            per_task[task]["stage_success_rate"] = [
+                sum(bool(st[i].get("success")) for st in staged if len(st) > i) / len(rows)
+                for i in range(n)]
+            per_task[task]["stage_align_seconds_median"] = [
+                _median([st[i].get("align_seconds") for st in staged if len(st) > i])
+                for i in range(n)]
     align = [r["align_seconds"] for r in counted if _finite(r["align_seconds"])]
     return {
         "success_rate": successes / len(counted) if counted else float("nan"),
@@ -495,6 +553,11 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
         "run_rss_increase_mib": max((x["rss_increase_mib"] for x in extras), default=float("nan")),
         "simulator_peak_rss_mib": _nanmax(x.get("simulator_peak_rss_mib") for x in extras),
     }
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None and _finite(v)]
+    return float(np.median(values)) if values else float("nan")
 
 
 def _nanmax(values) -> float:
@@ -871,8 +934,34 @@ def table_markdown(results: dict) -> str:
     lines = ["| | " + " | ".join(t.capitalize() for t in tasks) + " |",
              "|---|" + "---|" * len(tasks)]
     lines += ["| " + label + " | " + " | ".join(cell(c) for c in cells) + " |" for label, cells in rows]
+    staged = stages_markdown(results)
     return ("\n".join(lines) + "\n\n" + caption(results) + "\n\n## Failures by cause\n\n"
-            + failures_markdown(results))
+            + failures_markdown(results) + (f"\n## Per stage\n\n{staged}" if staged else ""))
+
+
+def stages_markdown(results: dict) -> str:
+    """The tasks of several stages (thesis 5.1): each stage's success (its ground truth:
+    :func:`stage_records`) beside the whole task's, and each stage's alignment median; "" when
+    no task has more than one."""
+    lines = []
+    for run in results["runs"]:
+        label = run_label(run, results["runs"])
+        for task, t in run["summary"]["per_task"].items():
+            rates = t.get("stage_success_rate")
+            if not rates:
+                continue
+            cells = " | ".join(f"{100 * r:.0f} %" for r in rates)
+            align = ", ".join("-" if not _finite(a) else f"{a:.2f} s"
+                              for a in t.get("stage_align_seconds_median", []))
+            lines.append(f"| {label} | {task} | {cells} | {100 * t['success_rate']:.0f} % "
+                         f"({t['trials']} trials) | {align} |")
+    if not lines:
+        return ""
+    n = max(len(t.get("stage_success_rate") or []) for run in results["runs"]
+            for t in run["summary"]["per_task"].values())
+    head = ("| run | task | " + " | ".join(f"stage {i + 1}" for i in range(n))
+            + " | whole task | align median per stage |")
+    return "\n".join([head, "|---|---|" + "---:|" * (n + 1) + "---|"] + lines) + "\n"
 
 
 def failures_markdown(results: dict) -> str:
@@ -931,5 +1020,13 @@ def load_results(out) -> dict:
 
 def comparable(results: dict) -> list:
     """The trials of every run without wall times: equal for two sweeps of the same suite."""
-    return [[{k: v for k, v in t.items() if k not in TIMING_FIELDS} for t in run["trials"]]
-            for run in results["runs"]]
+    return [[_untimed(t) for t in run["trials"]] for run in results["runs"]]
+
+
+def _untimed(record: dict) -> dict:
+    """A trial record without its wall times, its stages' included."""
+    out = {k: v for k, v in record.items() if k not in TIMING_FIELDS}
+    if out.get("stages"):
+        out["stages"] = [{k: v for k, v in st.items() if k not in TIMING_FIELDS}
+                         for st in out["stages"]]
+    return out

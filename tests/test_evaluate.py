@@ -385,9 +385,7 @@ def test_run_trial_positional_form_is_trial_record(poses):
     new = evaluate.trial_record(trial, run, evaluate.TrialSettings("data/demos", poses,
                                                                   bot_factory=StandStill,
                                                                   simulator="inline"))
-    drop = set(evaluate.TIMING_FIELDS)
-    assert ({k: v for k, v in old["trial"].items() if k not in drop}
-            == {k: v for k, v in new["trial"].items() if k not in drop})
+    assert evaluate._untimed(old["trial"]) == evaluate._untimed(new["trial"])
 
 
 def test_set_reads_none_and_json_values():
@@ -397,3 +395,30 @@ def test_set_reads_none_and_json_values():
     assert _override("align.window_margin=null") == ("align.window_margin", None)
     assert _override("estimate.n_yaw=6") == ("estimate.n_yaw", 6)
     assert _override("method=orb") == ("method", "orb")
+
+
+def test_stage_records_and_the_per_stage_table():
+    """A two-object task's stages: the pick counts when its object was carried 5 cm or more
+    (or the task succeeded), the place is the task's check; a stage never reached has none."""
+    from litebot.evaluate import stage_records, stages_markdown
+
+    ran = [{"status": "executed", "iterations": 2, "converged": True, "align_seconds": 0.2},
+           {"status": "executed", "iterations": 3, "converged": True, "align_seconds": 0.3}]
+    assert [s["success"] for s in stage_records(ran, True, 0.3, 2)] == [True, True]
+    assert [s["success"] for s in stage_records(ran, False, 0.2, 2)] == [True, False]  # dropped beside
+    assert [s["success"] for s in stage_records(ran, False, 0.01, 2)] == [False, False]  # missed
+    blocked = stage_records(ran[:1], False, 0.2, 2)
+    assert blocked[1]["status"] == "not_reached" and not blocked[1]["success"]
+    assert [s["success"] for s in stage_records(ran[:1], True, 0.0, 1)] == [True]
+    records = [{"task": "lego_tray", "success": ok, "stages": stage_records(ran, ok, moved, 2)}
+               for ok, moved in ((True, 0.3), (False, 0.2), (False, 0.0), (True, 0.3))]
+    per_task = {"lego_tray": {"success_rate": 0.5, "trials": 4,
+                              "stage_success_rate": [0.75, 0.5],
+                              "stage_align_seconds_median": [0.2, 0.3]}}
+    results = {"runs": [{"preset": "default", "method": "orb+gms", "summary": {"per_task": per_task}}]}
+    table = stages_markdown(results)
+    assert "| stage 1 | stage 2 | whole task |" in table
+    assert "| lego_tray | 75 % | 50 % | 50 % (4 trials) | 0.20 s, 0.30 s |" in table
+    assert sum(r["stages"][0]["success"] for r in records) == 3
+    assert stages_markdown({"runs": [{"preset": "default", "method": "orb+gms", "summary": {
+        "per_task": {"mug": {"success_rate": 1.0, "trials": 2}}}}]}) == ""
