@@ -140,15 +140,18 @@ RECIPES = {
 
 
 def record(task: str, trial, renderer: str, image_size: int, pictures: Path | None = None,
-           table: str = "wood"):
-    """Record one recipe in a fresh demo scene; return the Demonstration."""
+           table: str = "wood", camera_up_m: float = 0.0):
+    """Record one recipe in a fresh demo scene, the wrist camera ``camera_up_m`` further up the
+    wrist (the same end-effector poses: a camera moved along the hand's axis looks straight down
+    from above the same point); return the Demonstration."""
     from litebot.sim import World, start_pose
 
     recipe = RECIPES[task]
-    with World.from_trial(trial, image_size=image_size, renderer=renderer, table=table) as world:
+    with World.from_trial(trial, image_size=image_size, renderer=renderer, table=table,
+                          camera_up_m=camera_up_m) as world:
         recorder = Recorder(world)
         x, y, height, yaw_deg = recipe["start"]
-        if not recorder.go_to(start_pose((x, y), height, np.radians(yaw_deg))):
+        if not recorder.go_to(start_pose((x, y), height, np.radians(yaw_deg), camera_up_m)):
             raise SystemExit(f"{task}: start pose out of reach: {recorder.message}")
         for line in recipe["presses"]:
             perform(recorder, line)
@@ -158,7 +161,7 @@ def record(task: str, trial, renderer: str, image_size: int, pictures: Path | No
                  f"end effector at z = {height} m, yaw {yaw_deg} deg. Recorded by data/record_demos.py "
                  f"in scene {trial.id!r} of data/suites/demos.json.")
         extra = {"trial": trial.to_json(), "recipe": recipe["presses"], "start": list(recipe["start"]),
-                 "table": table}
+                 "table": table, "camera_up_m": camera_up_m}
         return recorder.finish(task, task, notes=notes, extra=extra)
 
 
@@ -192,6 +195,8 @@ def main(argv=None) -> int:
     parser.add_argument("--pictures", type=Path, default=None,
                         help="save wrist and shoulder pictures at each keyframe here")
     parser.add_argument("--no-check", action="store_true", help="skip the replay check")
+    parser.add_argument("--camera-up", type=float, default=0.0, metavar="M",
+                        help="mount the wrist camera M metres further up the wrist (thesis 5.1)")
     parser.add_argument("--table", default="wood", choices=("wood", "grey"),
                         help="the table's look: wood texture (default) or flat grey as in the thesis")
     args = parser.parse_args(argv)
@@ -200,7 +205,8 @@ def main(argv=None) -> int:
     for task in args.only or list(RECIPES):
         t0 = time.perf_counter()
         trial = suite[f"{task}-demo"]
-        demo = record(task, trial, args.renderer, args.size, args.pictures, args.table)
+        demo = record(task, trial, args.renderer, args.size, args.pictures, args.table,
+                      args.camera_up)
         folder = save(demo, args.out / task)
         line = f"{task:10s} K={len(demo)} S={len(demo.stages)} {demo.meta.renderer} {demo.meta.image_size[0]}x{demo.meta.image_size[1]}"
         if not args.no_check:

@@ -108,6 +108,10 @@ class Config:
         Interpolation waypoints between keyframes when executing (thesis 3.1.2: 200).
     on_mismatch : {"refuse", "warn"}
         What to do with a corpus recorded with another renderer or image size.
+    camera_up_m : float
+        The wrist camera's mount on the simulated arm, metres further up the wrist than the
+        default (``litebot.sim.world.camera_mount``): what the corpus was recorded with. Only
+        the simulated worlds that evaluation builds read it; the pipeline never does.
     realign_stages : bool
         A demonstration of several stages (thesis 5.1) is aligned again to each stage's
         context before its keyframes run; False moves the whole trajectory by the first
@@ -132,6 +136,7 @@ class Config:
     image_size: int = 512
     replay_steps: int = 100
     on_mismatch: str = "refuse"
+    camera_up_m: float = 0.0
     realign_stages: bool = True
     held_depth_m: float = 0.15
 

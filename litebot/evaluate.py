@@ -216,6 +216,7 @@ def _read_result(result) -> dict:
             "status": result.status,
             "converged": None if result.align is None else bool(result.align.converged),
             "stages": [{"status": st.status,
+                        "held_share": None if st.view is None else float(st.view.near_share),
                         "iterations": None if st.align is None else len(st.align.iterations),
                         "converged": None if st.align is None else bool(st.align.converged),
                         "align_seconds": (None if st.align is None
@@ -386,7 +387,8 @@ def trial_record(trial: Trial, run: RunSpec, settings: TrialSettings) -> dict:
                                            segmentation=getattr(config, "needs_segmentation", True),
                                            # no pictures: only the wrist looks, and it
                                            # never sees links 3-7 (litebot.sim.urdfs)
-                                           arm_visuals=False)
+                                           arm_visuals=False,
+                                           camera_up_m=getattr(config, "camera_up_m", 0.0))
             if not all(world.settle_report.get(name, {}).get("on_table", True)
                        for name in task_objects(trial.task)):
                 record["failure"] = FELL_OFF
@@ -483,8 +485,9 @@ def stage_records(stages: Sequence[dict], success: bool, moved_m: float, n_stage
     """
     out = []
     for i in range(n_stages):
-        st = dict(stages[i]) if i < len(stages) else {"status": "not_reached", "iterations": None,
-                                                       "converged": None, "align_seconds": None}
+        st = dict(stages[i]) if i < len(stages) else {"status": "not_reached", "held_share": None,
+                                                       "iterations": None, "converged": None,
+                                                       "align_seconds": None}
         if i == n_stages - 1:
             st["success"] = bool(success)
         else:
