@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "data"))
 
 from litebot.demo import save  # noqa: E402
 from litebot.evaluate import FELL_OFF, run_sweep  # noqa: E402
+from litebot.report import occlusion_markdown  # noqa: E402
 from litebot.scenes import MULTISTAGE_TASKS, load_suite  # noqa: E402
 
 COVERS = 0.10  # a held object over this share of the image "covers" it
@@ -99,16 +100,7 @@ def main(argv=None) -> None:
         for mount in args.mounts:
             rows.append(measure(mount, suite, args.jobs, scratch))
             print(f"mount {mount:g} m: done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    print(f"| camera mount (m further up the wrist) | second-stage views | held object's share of "
-          f"the image, mean / max | views it covers > {COVERS:.0%} | blocked | stage 1 | stage 2 | "
-          f"whole task | align median per stage |")
-    print("|---:|---:|---|---:|---:|---:|---:|---:|---|")
-    for r in rows:
-        st = " | ".join(f"{100 * v:.0f} %" for v in r["stage_success"])
-        al = ", ".join(f"{v:.2f} s" for v in r["stage_align_median_s"])
-        print(f"| {r['mount_m']:g} | {r['second_views']} | {100 * r['held_share_mean']:.1f} / "
-              f"{100 * r['held_share_max']:.1f} % | {r['covered']} | {r['blocked']} | {st} | "
-              f"{100 * r['success']:.0f} % ({r['trials']} trials) | {al} |")
+    print(occlusion_markdown(rows, COVERS))
     print(f"\n{sum(r['trials'] for r in rows)} trials in {time.perf_counter() - t0:.0f} s "
           f"(suite {args.suite}, the first {args.per_task} of each two-object task)")
     if args.json:

@@ -49,7 +49,7 @@ from .demo import Corpus, keyframes_to_poses
 from .estimate import THESIS, EstimateConfig, prepare_demo
 from .jsonio import to_jsonable
 from .robot import MoveRefused, Observation, Robot, check_reach
-from .stages import VIEW_STATUSES, StageRun, check_view
+from .stages import HELD_DEPTH_M, VIEW_STATUSES, StageRun, check_view
 from .transfer import METHODS as TRANSFER_METHODS
 from .transfer import transfer
 
@@ -138,7 +138,7 @@ class Config:
     on_mismatch: str = "refuse"
     camera_up_m: float = 0.0
     realign_stages: bool = True
-    held_depth_m: float = 0.15
+    held_depth_m: float = HELD_DEPTH_M
 
     def __post_init__(self):
         if self.transfer not in TRANSFER_METHODS:

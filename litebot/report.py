@@ -327,3 +327,21 @@ def write_subsuite(suite_path, ids: Sequence[str], path, name: Optional[str] = N
     path.write_text(json.dumps({"name": name or f"{suite['name']}[{','.join(ids)}]",
                                 "trials": [by_id[i] for i in ids]}, indent=1))
     return path
+
+
+def occlusion_markdown(rows: Sequence[dict], covers: float = 0.10) -> str:
+    """The held object against the camera's mount (thesis 5.1): one row per mount of
+    ``benchmarks/occlusion.py``'s rows (``data/results/occlusion.json``), the held object's
+    share of the second stage's view, how often it covered more than ``covers`` of it or
+    blocked it, each stage's success and the whole task's, each stage's alignment median."""
+    lines = [f"| camera mount (m further up the wrist) | second-stage views | held object's share "
+             f"of the image, mean / max | views it covers > {covers:.0%} | blocked | stage 1 | "
+             f"stage 2 | whole task | align median per stage |",
+             "|---:|---:|---|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        stages = " | ".join(f"{100 * v:.0f} %" for v in r["stage_success"])
+        align = ", ".join(f"{v:.2f} s" for v in r["stage_align_median_s"])
+        lines.append(f"| {r['mount_m']:g} | {r['second_views']} | {100 * r['held_share_mean']:.1f} / "
+                     f"{100 * r['held_share_max']:.1f} % | {r['covered']} | {r['blocked']} | "
+                     f"{stages} | {100 * r['success']:.0f} % ({r['trials']} trials) | {align} |")
+    return "\n".join(lines)

@@ -626,29 +626,28 @@ def _entries(demos, folders, method, options: RetrievalOptions, recompute=False,
         else:
             stats["read"] += 1
         if method == "classical" and len(getattr(demo, "stages", ())) > 1:
-            arrays = dict(arrays, later=[_stage_arrays(st.context, options)
+            arrays = dict(arrays, later=[_stage_entry(st.context, options, held_out=True)
                                          for st in demo.stages[1:]])
         entries.append(arrays)
     return entries, stats
 
 
-#: A later stage's context is described with the held object's pixels left out: what is nearer
-#: the camera than this (metres; ``litebot.bot.Config.held_depth_m``'s default).
-HELD_DEPTH_M = 0.15
-
-_STAGE_ARRAYS: Dict[str, dict] = {}  # a later stage's blobs, by context hash and options
+_STAGE_ENTRIES: Dict[tuple, dict] = {}  # later stages' descriptors, by context and options
 
 
-def _stage_arrays(context: Observation, options: RetrievalOptions) -> dict:
-    """The blob descriptors of a later stage's ``context``, the held object left out (computed
-    once a process: a few demonstrations of several stages hold a few)."""
-    from .estimate import without_near
+def _stage_entry(context: Observation, options: RetrievalOptions, held_out: bool) -> dict:
+    """The classical descriptors of a later stage's ``context`` (:func:`_compute`), with the
+    held object's pixels left out (``held_out``: nearer than
+    :data:`litebot.stages.HELD_DEPTH_M`) or as captured; computed once a process (a corpus
+    holds a few such contexts)."""
+    key = (_key("classical", context, options), held_out)
+    if key not in _STAGE_ENTRIES:
+        from .estimate import without_near
+        from .stages import HELD_DEPTH_M
 
-    key = _key("classical", context, options)
-    if key not in _STAGE_ARRAYS:
-        blobs = describe_blobs(without_near(context, HELD_DEPTH_M), **options.blob_options())
-        _STAGE_ARRAYS[key] = {"colour": blobs.colour, "shape": blobs.shape}
-    return _STAGE_ARRAYS[key]
+        obs = without_near(context, HELD_DEPTH_M) if held_out else context
+        _STAGE_ENTRIES[key] = _compute("classical", obs, options)
+    return _STAGE_ENTRIES[key]
 
 
 def ensure_embeddings(corpus, method: str = "classical", recompute: bool = False,
@@ -907,7 +906,8 @@ def confirm(corpus, ranking: Ranking, views: Dict[str, Observation],
         if isinstance(view, (list, tuple)):
             stages = demos[name].stages
             scores = [_second_look(view[0], entry, demos[name].context, options)] + [
-                _second_look(v, _compute("classical", st.context, options), st.context, options)
+                _second_look(v, _stage_entry(st.context, options, held_out=False), st.context,
+                             options)
                 for v, st in zip(view[1:], stages[1:])]
             staged[name] = scores
             second[name] = stage_score(scores, options.stage_presence)

@@ -25,6 +25,10 @@ from .camera import valid_depth
 from .foreground import foreground_from_depth
 
 VIEW_STATUSES = ("view_blocked", "view_empty")
+#: After a grasp, what is nearer the wrist camera than this is the held object (metres): the
+#: Panda's fingertips are 7.5 cm in front of it, the table at least 0.2 m below it at the start
+#: poses (:attr:`litebot.bot.Config.held_depth_m`'s default).
+HELD_DEPTH_M = 0.15
 
 
 @dataclass(frozen=True)
@@ -61,7 +65,7 @@ class ViewCheck:
                 "foreground_share": round(self.foreground_share, 5), "message": self.message}
 
 
-def check_view(obs, held_depth_m: Optional[float] = 0.15, blocked_share: float = 0.5,
+def check_view(obs, held_depth_m: Optional[float] = HELD_DEPTH_M, blocked_share: float = 0.5,
                min_valid_share: float = 0.2, min_foreground_share: float = 0.001) -> ViewCheck:
     """Whether a wrist view shows a scene to align to, or the held object hides it.
 

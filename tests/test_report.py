@@ -144,3 +144,14 @@ def test_thesis_preset_without_vit_weights_runs_the_tasks_demo(tmp_path, monkeyp
     np.testing.assert_allclose(result.trajectory, transfer(mug.keyframes, mug.context.X_WE,
                                                            result.align.X_WE_final, "paper"))
     assert json.loads((tmp_path / "fixed" / "results.json").read_text())["runs"][0]["trials"][0]["id"] == "mug-1"
+
+
+def test_occlusion_table_has_a_row_per_mount():
+    import json
+
+    from litebot.report import occlusion_markdown
+
+    rows = json.loads(open("data/results/occlusion.json").read())
+    table = occlusion_markdown(rows).splitlines()
+    assert len(table) == 2 + len(rows) and "views it covers > 10%" in table[0]
+    assert table[2].startswith(f"| {rows[0]['mount_m']:g} | {rows[0]['second_views']} |")
