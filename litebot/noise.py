@@ -23,13 +23,13 @@ numpy only: the correspondences come in as arrays.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
 
 from litebot.rotations import matrix_angle_between, random_unit_vector
+from litebot.tutorial import pick
 
 #: Coordinate noise levels of Figure 4.1, metres, and the bin width (4.1.1: "within a range of
 #: 0.001 meters").
@@ -45,7 +45,7 @@ KEYPOINT_COUNTS = (4, 8, 16, 32, 64, 128)
 
 def default_runs(full: int = 1000, fast: int = 50) -> int:
     """Runs per noise level: 1,000 as in 4.1.2, or ``fast`` under ``LITEBOT_FAST``."""
-    return fast if os.environ.get("LITEBOT_FAST") else full
+    return pick(full, fast)
 
 
 # -- noise ---------------------------------------------------------------------------------------
