@@ -290,10 +290,9 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
     default :class:`~litebot.estimate.EstimateConfig` (seed 0, no foreground overrides) the
     two are the same mask; a config with other foreground settings moves both together.
     """
-    from scipy.spatial import cKDTree
-
     from .camera import depth_to_points
     from .foreground import foreground_from_depth
+    from .icp import NearestPoints
 
     fg = foreground if foreground is not None else foreground_from_depth(live.depth, live.K, far=live.far)
     if not fg or not fg.mask.any():
@@ -304,7 +303,7 @@ def view_error_mm(p_W_demo: np.ndarray, X_WC_demo: np.ndarray, live: Observation
     if len(p_C_live) < 3:
         return float("inf")
     p_C_demo = transform_points(np.linalg.inv(X_WC_demo), p_W_demo)
-    d = np.sort(cKDTree(p_C_live).query(p_C_demo)[0])
+    d = np.sort(NearestPoints(p_C_live).query(p_C_demo)[0])
     return float(1000.0 * d[:max(1, int(trim * len(d)))].mean())
 
 

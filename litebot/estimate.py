@@ -42,11 +42,10 @@ from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from litebot.camera import project_points, transform_points
 from litebot.foreground import Foreground, foreground_from_depth
-from litebot.icp import ICPResult, icp, yaw_fan
+from litebot.icp import ICPResult, NearestPoints, icp, yaw_fan
 from litebot.kabsch import Alignment, modified_kabsch_umeyama, ransac_kabsch
 from litebot.keypoints import THESIS_ORB, Features, detect
 from litebot.lifting import Lifted, lift_matches
@@ -779,8 +778,8 @@ def _near_points(res, src, dst, config) -> np.ndarray | None:
     ``res``; None when that cannot be asked (no fit, no ``near_m``, too few points)."""
     if not res or config.near_m is None or len(dst) < 10:
         return None
-    dist, _ = cKDTree(transform_points(res.X, src)).query(dst, distance_upper_bound=config.near_m)
-    keep = np.isfinite(dist)
+    dist, _ = NearestPoints(transform_points(res.X, src)).query(dst)
+    keep = dist < config.near_m
     return keep if keep.sum() >= 10 else None
 
 
@@ -1010,18 +1009,35 @@ def _part_centres(p: np.ndarray, part_m: float, min_share: float = 0.02) -> np.n
     """Centroids of the parts of the points ``p`` (N, 3): points within ``part_m`` of each other
     on the table join one part; parts with fewer than ``min_share`` of the points are specks.
     Returns an ndarray of shape (P, 3), largest part first."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if len(p) < 3:
         return np.zeros((0, 3))
     p = p[::max(1, len(p) // 400)]  # a few hundred points find the parts; all of them, slowly
-    pairs = cKDTree(p[:, :2]).query_pairs(part_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p), len(p)))
-    n, label = connected_components(graph, directed=False)
+    n, label = _components(p[:, :2], part_m)
     sizes = np.bincount(label, minlength=n)
     keep = [k for k in np.argsort(-sizes, kind="stable") if sizes[k] >= min_share * len(p)]
     return np.array([p[label == k].mean(axis=0) for k in keep]).reshape(-1, 3)
+
+
+def _components(p: np.ndarray, radius: float) -> tuple:
+    """Connected parts of the points ``p`` (N, D), two points joined when within ``radius``:
+    (number of parts, part label of each point (N,), numbered in order of first point).
+
+    All pairwise distances at once: the callers pass a few hundred points, where this is
+    cheaper than a tree, and it keeps scipy (about 40 MiB resident) out of the process."""
+    near = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1) <= radius * radius
+    label = np.full(len(p), -1)
+    n = 0
+    for seed in range(len(p)):
+        if label[seed] >= 0:
+            continue
+        label[seed] = n
+        front = np.array([seed])
+        while len(front):
+            reached = near[front].any(axis=0) & (label < 0)
+            label[reached] = n
+            front = np.flatnonzero(reached)
+        n += 1
+    return n, label
 
 
 def _line_axis(points: np.ndarray) -> np.ndarray | None:
@@ -1083,7 +1099,7 @@ def _judge_slides(slides, share, src, dst, obs_live, obs_demo, config):
     need_share, need_visible, need_near = config.slide_evidence
     if share <= need_share or len(dst) < 10:
         return None
-    tree, best, best_key = cKDTree(dst), None, None
+    tree, best, best_key = NearestPoints(dst), None, None
     for X in slides:
         moved = transform_points(X, src)
         seen = _visible(moved, obs_live, config.border_px)

@@ -96,7 +96,7 @@ def _kabsch_one(src: np.ndarray, dst: np.ndarray):
 _FLANN_KDTREE_SINGLE = 4
 
 
-class _Target:
+class NearestPoints:
     """Nearest-point queries on a fixed cloud: OpenCV's FLANN k-d tree in float32 (coordinates
     about the cloud's centroid), distances recomputed in float64.
 
@@ -245,7 +245,7 @@ def icp(source: np.ndarray, target: np.ndarray, X_init: np.ndarray | None = None
     def subsample(p, n):
         return p if len(p) <= n else p[rng.choice(len(p), n, replace=False)]
 
-    tree = _Target(subsample(target, 2 * max_points))
+    tree = NearestPoints(subsample(target, 2 * max_points))
     c_s = source.mean(axis=0)
     if X_init is None:
         X_init = np.eye(4)
@@ -298,7 +298,7 @@ def yaw_fan(source: np.ndarray, target: np.ndarray, X_init: np.ndarray, n_yaw: i
     tgt = target if len(target) <= cap else target[rng.choice(len(target), cap, replace=False)]
     R0, t0 = _fan_start(np.asarray(X_init, float), source.mean(axis=0),
                         2 * np.pi * np.arange(n_yaw) / n_yaw, (0.0, 0.0, 1.0))
-    R, t, rms, _, _ = _iterate(_Target(tgt), sub, R0, t0, iterations, trim, 1e-6)
+    R, t, rms, _, _ = _iterate(NearestPoints(tgt), sub, R0, t0, iterations, trim, 1e-6)
     X = np.tile(np.eye(4), (n_yaw, 1, 1))
     X[:, :3, :3], X[:, :3, 3] = R, t
     return X, rms

@@ -549,3 +549,24 @@ def test_a_fit_contradicted_by_free_space_is_replaced_by_a_match_hypothesis():
     kept = _disambiguate(chosen, "icp", FitContext(src, dst, obs_live, obs_demo, fg_live, fg_demo),
                          replace(config, n_turns=0))
     assert kept.decided == "icp" and kept.fit is chosen
+
+
+def test_components_are_scipys_connected_components():
+    """The pairwise-distance labelling joins the same points as a k-d tree's pairs within the
+    radius fed to a graph's connected components, on clustered random points."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    from litebot.estimate import _components
+
+    rng = np.random.default_rng(4)
+    p = np.concatenate([c + 0.01 * rng.standard_normal((n, 2)) for c, n in
+                        [((0, 0), 120), ((0.05, 0.0), 80), ((0.2, 0.1), 60), ((0.3, -0.2), 3)]])
+    n, label = _components(p, 0.012)
+    pairs = cKDTree(p).query_pairs(0.012, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p), len(p)))
+    n_ref, ref = connected_components(graph, directed=False)
+    assert n == n_ref > 3
+    same = label[:, None] == label[None, :]
+    assert np.array_equal(same, ref[:, None] == ref[None, :])

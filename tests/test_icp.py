@@ -85,13 +85,13 @@ def test_target_queries_find_the_nearest_point_within_float32_rounding(rng):
     # within float32 rounding, and the distance returned is its own, in float64
     from scipy.spatial import cKDTree
 
-    from litebot.icp import _Target
+    from litebot.icp import NearestPoints
 
     for scale in (0.01, 0.1, 1.0):
         tgt = l_shape(rng, 600) * scale
         tgt[:20] = tgt[20:40]
         tree = cKDTree(tgt)
-        target = _Target(tgt)
+        target = NearestPoints(tgt)
         for spread in (0.001, 0.03, 0.3):
             p = tgt[rng.integers(0, 600, 1200)] + rng.normal(0, spread * scale, (1200, 3))
             d_ref, i_ref = tree.query(p)

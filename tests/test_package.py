@@ -19,3 +19,13 @@ def test_lazy_names_resolve():
     assert litebot.LiteBot is LiteBot
     assert litebot.load_demo is load
     assert set(litebot.__all__) >= {"LiteBot", "load_corpus", "preset", "retrieve"}
+
+
+def test_the_pipeline_runs_without_scipy_or_the_simulator():
+    """LiteBot's own process holds the pipeline only: scipy costs ~40 MiB resident (issue 13),
+    pybullet belongs to the simulator's process, matplotlib and ipywidgets to the faces."""
+    code = ("import sys; from litebot import LiteBot, load_corpus; import litebot.align, "
+            "litebot.estimate, litebot.retrieval, litebot.stages; heavy = [m for m in ('scipy', "
+            "'pybullet', 'matplotlib', 'torch', 'ipywidgets') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
