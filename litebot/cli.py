@@ -122,7 +122,7 @@ def cmd_run(args) -> int:
         config = config.replace(fixed_demo=trial.task)  # the thesis's memory test (4.3)
     out = Path(args.out) / trial.id
     out.mkdir(parents=True, exist_ok=True)
-    corpus = load_corpus(args.demos)
+    corpus = load_corpus(args.demos, segmentation=config.needs_segmentation)
     bot = LiteBot(corpus, config)
     if args.task:
         bot.demos_of(args.task)  # an unknown task fails here, before the world is built

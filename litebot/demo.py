@@ -909,10 +909,12 @@ def _context_fields(ctx, jpath: Path, cw: str, stage: int, version: int) -> _Con
     return _ContextFields(cw, size, has_seg, mats, renderer, float(near), float(far), cmeta)
 
 
-def _load_context(fields: _ContextFields, folder: Path, stage: int) -> Observation:
-    """Read one context's npz and check its png against what demo.json said of it."""
+def _load_context(fields: _ContextFields, folder: Path, stage: int,
+                  segmentation: bool = True) -> Observation:
+    """Read one context's npz (its segmentation only if ``segmentation``) and check its png
+    against what demo.json said of it."""
     npz_name, png_name = context_files(stage)
-    arrays = _read_npz(folder / npz_name, fields.size, fields.has_segmentation)
+    arrays = _read_npz(folder / npz_name, fields.size, fields.has_segmentation and segmentation)
     _check_png(folder / png_name, fields.size)
     m = fields.matrices
     return Observation(rgb=arrays["rgb"], depth=arrays["depth"], segmentation=arrays.get("segmentation"),
@@ -952,7 +954,7 @@ def _check_same_camera(jpath: Path, where: str, size, renderer: str, first: _Con
         raise DemoFormatError(jpath, f"{where}.renderer", f"is {renderer!r} but {whose} is {first.renderer!r}")
 
 
-def load(folder) -> Demonstration:
+def load(folder, segmentation: bool = True) -> Demonstration:
     """Read and check a demonstration folder written by :func:`save`, format version 1 or 2.
 
     Every field is checked: the format name and version, shapes and dtypes of the arrays,
@@ -964,6 +966,10 @@ def load(folder) -> Demonstration:
     Parameters
     ----------
     folder : str or Path
+    segmentation : bool
+        Read the contexts' segmentation images (when recorded). ``False`` leaves
+        ``Observation.segmentation`` None and saves 4 bytes a pixel a stage (4 MiB at 1024 px):
+        only the sim-only segmentation filter reads them (``Config.needs_segmentation``).
 
     Returns
     -------
@@ -1013,8 +1019,8 @@ def load(folder) -> Demonstration:
     for _, fields in later:  # one camera: the stages' images are compared with live ones alike
         _check_same_camera(jpath, fields.where, fields.size, fields.renderer, first, "stage 0's")
 
-    context = _load_context(first, folder, 0)
-    later_stages = tuple(Stage(start, _load_context(fields, folder, i))
+    context = _load_context(first, folder, 0, segmentation)
+    later_stages = tuple(Stage(start, _load_context(fields, folder, i, segmentation))
                          for i, (start, fields) in enumerate(later, start=1))
     try:
         return Demonstration(name, task, keyframes, context, meta, later_stages)
@@ -1071,12 +1077,13 @@ def _candidates(root: Path):
     return sorted(found), sorted(leftovers)
 
 
-def load_corpus(folder) -> Corpus:
+def load_corpus(folder, segmentation: bool = True) -> Corpus:
     """Read every demonstration under ``folder`` (recursively), skipping, and reporting, the bad.
 
     A folder is taken for a demonstration when it holds any of ``demo.json``, ``context.npz``
     or ``context.png``; one that fails :func:`load`, or repeats a name already read, is skipped
     with its reason. Hidden folders left by an interrupted :func:`save` are reported too.
+    ``segmentation=False`` leaves the contexts' segmentation unread (see :func:`load`).
 
     Returns
     -------
@@ -1101,7 +1108,7 @@ def load_corpus(folder) -> Corpus:
     demos, skipped, seen = [], [], {}
     for path in found:
         try:
-            demo = load(path)
+            demo = load(path, segmentation)
         except DemoFormatError as e:
             skipped.append((path, str(e)))
             continue

@@ -192,9 +192,9 @@ def _real_bot(corpus, config):
     return _bot().LiteBot(corpus, config)
 
 
-def _load_corpus(demos: str):
+def _load_corpus(demos: str, segmentation: bool = True):
     from .demo import load_corpus
-    return load_corpus(demos)
+    return load_corpus(demos, segmentation)
 
 
 def _read_result(result) -> dict:
@@ -373,7 +373,8 @@ def trial_record(trial: Trial, run: RunSpec, settings: TrialSettings) -> dict:
                   iterations=0, align_seconds=float("nan"))
     out = {"trial": record, "excluded": False, "traceback": None}
     config = make_config(run)
-    corpus = _load_corpus(settings.demos)
+    # the segmentation images (4 MiB a context at 1024 px) only for the preset that reads them
+    corpus = _load_corpus(settings.demos, config.needs_segmentation)
     world = None
     # the worker's peak from here on: a worker that ran another preset's trials (the thesis
     # preset's 10,000 keypoints a side) must not lend this trial its high-water mark

@@ -114,6 +114,18 @@ def test_save_load_round_trip_is_exact(tmp_path, segmentation):
     assert [p.name for p in tmp_path.iterdir()] == ["demo"]  # no temporary folder left
 
 
+def test_segmentation_can_be_left_unread(tmp_path):
+    demo = make_demo(segmentation=True)
+    dm.save(demo, tmp_path / "demos" / "d")
+    back = dm.load(tmp_path / "demos" / "d", segmentation=False)
+    assert back.context.segmentation is None
+    assert np.array_equal(back.context.rgb, demo.context.rgb)
+    assert np.array_equal(back.context.depth, demo.context.depth)
+    corpus = dm.load_corpus(tmp_path / "demos", segmentation=False)
+    assert [d.context.segmentation for d in corpus] == [None]
+    assert next(iter(dm.load_corpus(tmp_path / "demos"))).context.segmentation is not None
+
+
 def test_save_replaces_and_refuses_foreign_folders(tmp_path):
     dm.save(make_demo(seed=0), tmp_path / "d")
     new = make_demo(seed=1)
