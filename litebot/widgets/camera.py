@@ -79,7 +79,7 @@ def pixel_lift_panel(world_or_observation, column=None, row=None):
         slider.style.description_width = "initial"
         slider.continuous_update = False  # one lift per release, not per pixel dragged over
     # A bare Figure, not pyplot: it never shows itself in the notebook and leaves no global state.
-    figure = Figure(figsize=(8, 4))
+    figure = Figure(figsize=(6, 3))  # sized to the panel
     FigureCanvasAgg(figure)
     axes = figure.subplots(1, 2)
     image = widgets.Image(format="png")
