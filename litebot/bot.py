@@ -105,7 +105,7 @@ class Config:
     image_size : int
         Wrist image size in pixels.
     replay_steps : int
-        Interpolation waypoints between keyframes when executing (thesis 3.1.2: 200).
+        Interpolation waypoints between keyframes when executing (3.1.2 interpolates between keyframes without a count; 200 in the ``thesis`` preset is our choice).
     on_mismatch : {"refuse", "warn"}
         What to do with a corpus recorded with another renderer or image size.
     camera_up_m : float

@@ -29,7 +29,7 @@ AXES = {"x": 0, "y": 1, "z": 2}
 DEFAULT_TRANSLATE_M = 0.02
 DEFAULT_ROTATE_RAD = np.radians(15.0)
 BLOCKED_M = 0.005  # measured pose this far from the commanded one: something is in the way
-REPLAY_STEPS = 200  # interpolation waypoints between keyframes, as in the thesis
+REPLAY_STEPS = 200  # interpolation waypoints between keyframes: our choice (3.1.2 gives no number)
 
 
 class RecorderError(RuntimeError):
@@ -442,7 +442,7 @@ def replay(demo: Demonstration, robot: Robot, steps: int = REPLAY_STEPS, from_co
     robot : Robot
         Needs ``move_to(X_WE, steps=...)``, ``open_gripper``, ``close_gripper`` and ``ee_pose``.
     steps : int
-        Interpolation waypoints between consecutive keyframes (the thesis used 200).
+        Interpolation waypoints between consecutive keyframes (200, :data:`REPLAY_STEPS`, is our choice: thesis 3.1.2 interpolates without a count).
     from_context : bool
         First go to the pose the context was captured from, where the demonstrator started.
     keyframes : ndarray of shape (K, 8), optional

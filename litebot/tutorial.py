@@ -48,6 +48,9 @@ REFERENCES: Dict[str, Tuple[str, str]] = {
                      "SIGGRAPH 1985, 245-254.", "https://doi.org/10.1145/325165.325242"),
     "pybullet": ("E. Coumans and Y. Bai (2016-2021). PyBullet, a Python module for physics "
                  "simulation for games, robotics and machine learning.", "https://pybullet.org"),
+    "tedrake2023": ("R. Tedrake (2023). Robotic Manipulation: perception, planning, and control "
+                    "(course notes for MIT 6.421), chapter 3: monogram notation.",
+                    "https://manipulation.csail.mit.edu/pick.html#monogram"),
     "opencv": ("OpenCV: Open Source Computer Vision Library, 4.x documentation.",
                "https://docs.opencv.org/4.x/"),
 }

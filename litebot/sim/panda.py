@@ -344,7 +344,7 @@ class Panda:
         step_m, step_rad : float
             Largest translation (metres) and rotation (radians) between two waypoints.
         steps : int, optional
-            Number of waypoints, overriding ``step_m`` and ``step_rad`` (the thesis used 200).
+            Number of waypoints, overriding ``step_m`` and ``step_rad`` (the ``thesis`` preset uses 200, our choice: the thesis gives no count).
         substeps : int
             Physics steps (1/240 s each) per waypoint.
         settle_s : float
