@@ -442,7 +442,8 @@ def replay(demo: Demonstration, robot: Robot, steps: int = REPLAY_STEPS, from_co
     robot : Robot
         Needs ``move_to(X_WE, steps=...)``, ``open_gripper``, ``close_gripper`` and ``ee_pose``.
     steps : int
-        Interpolation waypoints between consecutive keyframes (200, :data:`REPLAY_STEPS`, is our choice: thesis 3.1.2 interpolates without a count).
+        Interpolation waypoints between consecutive keyframes (200, :data:`REPLAY_STEPS`, is
+        our choice: thesis 3.1.2 interpolates without a count).
     from_context : bool
         First go to the pose the context was captured from, where the demonstrator started.
     keyframes : ndarray of shape (K, 8), optional
