@@ -16,6 +16,12 @@ own stage's context pose).
 ``litebot eval`` runs a whole suite for one or more presets and methods, in parallel, and writes
 ``results.json``, Table 4.2's ``table.md``/``table.csv`` and Figure 4.6's ``success.png``
 (:mod:`litebot.evaluate`).
+
+``--plugin FILE`` (run, suite, eval; repeatable) imports a Python file that registers your own
+objects and tasks (:func:`litebot.sim.objects.register_object`,
+:func:`litebot.sim.tasks.register_task`) before anything runs, and names it in
+``LITEBOT_PLUGINS`` so that the processes the command starts import it too; see
+``examples/your_own_task.py``.
 """
 
 from __future__ import annotations
@@ -238,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gif-pieces", type=int, default=3, help="GIF frames per arm move")
     run.add_argument("--simulator", default="process", choices=["process", "inline"],
                      help="the simulated world in its own process (default) or in LiteBot's")
+    _add_plugin_option(run)
     run.set_defaults(func=cmd_run)
     suite = sub.add_parser("suite", help="draw a fresh suite of feasible trials from a seed")
     suite.add_argument("--seed", type=int, required=True, help="the seed: the same seed, the same suite")
@@ -256,9 +263,17 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--jobs", type=int, default=1, help="trials checked in parallel")
     suite.add_argument("--unchecked", action="store_true", help="skip the feasibility check")
     suite.add_argument("--out", required=True, help="suite JSON file to write")
+    _add_plugin_option(suite)
     suite.set_defaults(func=cmd_suite)
     add_eval_parser(sub)
     return parser
+
+
+def _add_plugin_option(parser) -> None:
+    parser.add_argument("--plugin", action="append", default=[], metavar="FILE",
+                        help="a Python file (or module) that registers your own objects and tasks "
+                             "(litebot.sim.objects.register_object, litebot.sim.tasks.register_task); "
+                             "repeatable")
 
 
 # -- litebot eval ----------------------------------------------------------------------------
@@ -327,6 +342,7 @@ def add_eval_parser(subparsers):
     p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
                    help="override a Config field for every run (estimate.<field> for EstimateConfig, align.<field> for AlignConfig)")
     p.add_argument("--out", required=True, help="output folder")
+    _add_plugin_option(p)
     p.set_defaults(func=cmd_eval)
     return p
 
@@ -359,6 +375,9 @@ def cmd_eval(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        from .scenes import use_plugin
+        for plugin in getattr(args, "plugin", None) or []:
+            use_plugin(plugin)
         return args.func(args)
     except (ValueError, RuntimeError) as e:  # our named errors derive from these
         print(f"litebot: {type(e).__name__}: {e}", file=sys.stderr)

@@ -47,7 +47,7 @@ from joblib import Parallel, delayed, parallel_config
 from . import __version__
 from .jsonio import to_jsonable
 from .metrics import OBJECT_SYMMETRY, pose_error
-from .scenes import TASK_NAMES, Suite, Trial, load_suite, task_objects
+from .scenes import Suite, Trial, load_suite, registered_scenes, task_names, task_objects
 from .sim import SIMULATORS
 from .sim.perturb import Perturbation
 from .resources import RssSampler as _RssSampler
@@ -496,15 +496,18 @@ def stage_records(stages: Sequence[dict], success: bool, moved_m: float, n_stage
     return out
 
 
-def demo_object_poses(demo_suite=DEMO_SUITE, tasks=TASK_NAMES,
+def demo_object_poses(demo_suite=DEMO_SUITE, tasks=None,
                       simulator: str = "process") -> Dict[str, np.ndarray]:
     """True pose X_WO of each demonstration's object (a two-object task's first, which its first
     stage aligns to), from building its scene once (in a child process by default, so that a
-    ``--jobs 1`` sweep's own process never holds a world)."""
+    ``--jobs 1`` sweep's own process never holds a world). ``tasks``: every task
+    (:func:`litebot.scenes.task_names`) by default; a registered task's scene is its own
+    (:func:`litebot.sim.tasks.register_task`)."""
     world_class = _world_class(simulator)
+    tasks = task_names() if tasks is None else tasks
     suite = load_suite(demo_suite)
     poses = {}
-    for trial in suite:
+    for trial in list(suite) + list(registered_scenes().values()):
         if trial.task in tasks and trial.task not in poses:
             with world_class.from_trial(trial, image_size=16, renderer="tiny") as world:
                 poses[trial.task] = world.object_pose(task_objects(trial.task)[0])
@@ -518,7 +521,7 @@ def _summary(records: List[dict], extras: List[dict]) -> dict:
     successes = sum(r["success"] for r in counted)
     failures = failure_breakdown(counted)
     per_task = {}
-    for task in TASK_NAMES:
+    for task in task_names():
         rows = [r for r in counted if r["task"] == task]
         if not rows:
             continue
@@ -926,7 +929,7 @@ def caption(results: dict) -> str:
 
 
 def table_rows(results: dict):
-    tasks = [t for t in TASK_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
+    tasks = [t for t in task_names() if any(t in r["summary"]["per_task"] for r in results["runs"])]
     return tasks, [(run_label(r, results["runs"]), [r["summary"]["per_task"].get(t) for t in tasks])
                    for r in results["runs"]]
 

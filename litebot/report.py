@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from .evaluate import METHOD_LABELS, cell, format_value, run_label, run_sweep
-from .scenes import TASK_NAMES
+from .scenes import task_names
 from .sim.perturb import Perturbation
 
 THESIS_RESULTS = Path(__file__).resolve().parents[1] / "data" / "thesis_results.json"
@@ -93,7 +93,7 @@ def comparison_rows(results: dict, thesis: Optional[dict] = None,
     """
     thesis = thesis or thesis_table()
     runs = results["runs"]
-    tasks = [t for t in TASK_NAMES if any(t in r["summary"]["per_task"] for r in runs)]
+    tasks = [t for t in task_names() if any(t in r["summary"]["per_task"] for r in runs)]
     rows = [(f"ours, {run_label(r, runs)}" if len({x['preset'] for x in runs}) > 1
              else f"ours, {r['preset']}: {METHOD_LABELS.get(r['method'], r['method'])}",
              [r["summary"]["per_task"].get(t) for t in tasks]) for r in runs]

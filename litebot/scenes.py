@@ -16,12 +16,22 @@ A two-object task (thesis 5.1, :data:`MULTISTAGE_TASKS`: ``lego_tray``, ``ball_t
 into or onto (the tray, :data:`PROP_NAMES`, is no task by itself).
 This module only reads, checks and draws the files: ``litebot.sim.World.from_trial`` builds them,
 and :func:`generate_suite` draws fresh ones around the demonstrations' scenes.
+
+Your own object and task (thesis 5.5: the suite is limited by the objects the package ships):
+:func:`litebot.sim.objects.register_object` and :func:`litebot.sim.tasks.register_task` add
+them, and this module then reads, checks and draws trials of them as it does the shipped ones
+(:func:`object_names`, :func:`task_names`). A child process (a suite's checks, an evaluation's
+workers and worlds) learns them from the files named in ``LITEBOT_PLUGINS``
+(:func:`load_plugins`), which ``litebot suite/eval/run --plugin FILE`` sets.
 """
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Tuple
@@ -49,6 +59,114 @@ CLUTTER_NAMES = ("duck", "teddy", "cube", "sphere")
 RANDOM_SHAPES = 1000
 
 
+# -- your own objects and tasks ---------------------------------------------------------------
+
+#: The environment variable naming plugin files (``os.pathsep``-separated ``.py`` paths or module
+#: names) that register objects and tasks; child processes inherit it.
+PLUGINS_ENV = "LITEBOT_PLUGINS"
+_USER_OBJECTS: Dict[str, None] = {}  # names registered by litebot.sim.objects.register_object
+_USER_TASKS: Dict[str, Tuple[str, ...]] = {}  # task -> its objects (litebot.sim.tasks.register_task)
+_USER_SCENES: Dict[str, "Trial"] = {}  # task -> its demonstration's scene
+_LOADED_PLUGINS: set = set()
+
+
+def load_plugins(paths=None) -> list:
+    """Import each plugin not imported yet: ``paths`` (a list), or those ``LITEBOT_PLUGINS``
+    names. A plugin is a ``.py`` file or a module whose import registers objects and tasks.
+
+    Returns the plugins imported by this call. The lookups below (:func:`object_names`,
+    :func:`task_names`, :func:`task_objects`) call it, so a worker process that reads a trial of
+    a registered task imports what registers it first.
+    """
+    if paths is None:
+        paths = [x for x in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if x]
+    done = []
+    for path in paths:
+        key = str(Path(path).resolve()) if str(path).endswith(".py") else str(path)
+        if key in _LOADED_PLUGINS:
+            continue
+        _LOADED_PLUGINS.add(key)  # first: a plugin's own registrations call the lookups
+        if key.endswith(".py"):
+            spec = importlib.util.spec_from_file_location(f"litebot_plugin_{len(_LOADED_PLUGINS)}", key)
+            if spec is None:
+                raise SceneError(f"plugin {path!r}: not a Python file")
+            module = importlib.util.module_from_spec(spec)
+            try:
+                spec.loader.exec_module(module)
+            except FileNotFoundError:
+                _LOADED_PLUGINS.discard(key)
+                raise SceneError(f"plugin {path!r}: no such file") from None
+        else:
+            importlib.import_module(key)
+        done.append(path)
+    return done
+
+
+def use_plugin(path) -> None:
+    """Import plugin ``path`` here and name it in ``LITEBOT_PLUGINS``, so that the processes
+    started from now on (a suite's checks, an evaluation's workers and worlds) import it too."""
+    path = str(Path(path).resolve()) if str(path).endswith(".py") else str(path)
+    listed = [x for x in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if x]
+    if path not in listed:
+        os.environ[PLUGINS_ENV] = os.pathsep.join(listed + [path])
+    load_plugins([path])
+
+
+def _check_new_name(name: str, kind: str) -> None:
+    if not isinstance(name, str) or not name or "-" in name or name != name.strip():
+        raise SceneError(f"{kind} name {name!r}: a non-empty string without '-' or spaces at its "
+                         "ends (trial ids are '<task>-<n>')")
+    if name in OBJECT_NAMES + PROP_NAMES + tuple(MULTISTAGE_TASKS) or is_clutter(name):
+        raise SceneError(f"{kind} name {name!r} is one LiteBot ships (an object, a prop, a task "
+                         "or clutter); choose another")
+
+
+def register_object_name(name: str) -> None:
+    """Make ``name`` an object a trial may hold (:func:`litebot.sim.objects.register_object`
+    calls this; it also says how to load the object). Registering it again is allowed."""
+    _check_new_name(name, "object")
+    _USER_OBJECTS[name] = None
+
+
+def register_task_name(task: str, objects: Tuple[str, ...], demo_scene=None) -> None:
+    """Make ``task`` a task over registered ``objects`` (one per stage), with its demonstration's
+    scene (a :class:`Trial` or its JSON: where :func:`generate_suite` draws trials around).
+    :func:`litebot.sim.tasks.register_task` calls this with the task's check."""
+    if task not in _USER_OBJECTS:
+        _check_new_name(task, "task")
+    objects = tuple(objects)
+    unknown = [o for o in objects if o not in object_names() + PROP_NAMES]
+    if not objects or unknown:
+        raise SceneError(f"task {task!r}: objects {list(objects)} must be known objects; unknown "
+                         f"{unknown} (register them first: litebot.sim.objects.register_object)")
+    _USER_TASKS[task] = objects
+    _USER_SCENES.pop(task, None)
+    if demo_scene is not None:
+        scene = demo_scene if isinstance(demo_scene, Trial) else parse_trial(demo_scene)
+        if scene.task != task:
+            raise SceneError(f"task {task!r}: its demonstration scene is of task {scene.task!r}")
+        _USER_SCENES[task] = scene
+
+
+def object_names() -> Tuple[str, ...]:
+    """The objects a trial's ``objects`` may hold: :data:`OBJECT_NAMES`, then the registered ones
+    (the props, :data:`PROP_NAMES`, besides)."""
+    load_plugins()
+    return OBJECT_NAMES + tuple(n for n in _USER_OBJECTS if n not in OBJECT_NAMES)
+
+
+def task_names() -> Tuple[str, ...]:
+    """Every task: :data:`TASK_NAMES`, then the registered ones in the order they were."""
+    load_plugins()
+    return TASK_NAMES + tuple(_USER_TASKS)
+
+
+def registered_scenes() -> Dict[str, "Trial"]:
+    """The registered tasks' demonstration scenes, by task."""
+    load_plugins()
+    return dict(_USER_SCENES)
+
+
 def task_objects(task: str) -> Tuple[str, ...]:
     """The objects ``task`` manipulates, one per stage: ``(task,)`` for a single-object task,
     ``(picked, placed onto or into)`` for a two-object one (:data:`MULTISTAGE_TASKS`).
@@ -67,7 +185,11 @@ def task_objects(task: str) -> Tuple[str, ...]:
         return MULTISTAGE_TASKS[task]
     if task in OBJECT_NAMES:
         return (task,)
-    raise KeyError(f"no task {task!r}; known tasks are {list(TASK_NAMES)}")
+    if task not in _USER_TASKS:
+        load_plugins()
+    if task in _USER_TASKS:
+        return _USER_TASKS[task]
+    raise KeyError(f"no task {task!r}; known tasks are {list(task_names())}")
 
 
 def is_clutter(name: str) -> bool:
@@ -202,9 +324,9 @@ def _object(data, where: str, clutter: bool = False) -> ObjectSpec:
     if clutter and not is_clutter(name):
         raise SceneError(f"{where}: field 'name' is {name!r}; clutter is one of {list(CLUTTER_NAMES)} "
                          f"or random-000 .. random-{RANDOM_SHAPES - 1}")
-    if not clutter and name not in OBJECT_NAMES + PROP_NAMES:
+    if not clutter and name not in OBJECT_NAMES + PROP_NAMES and name not in object_names():
         raise SceneError(f"{where}: field 'name' is {name!r}; known objects are "
-                         f"{list(OBJECT_NAMES + PROP_NAMES)} (objects without a demonstration go in "
+                         f"{list(object_names() + PROP_NAMES)} (objects without a demonstration go in "
                          "'clutter')")
     position = _vector(data.get("position"), where, "position")
     if not (-2.0 < position[0] < 2.0 and -2.0 < position[1] < 2.0 and 0.0 <= position[2] < 2.0):
@@ -232,8 +354,8 @@ def parse_trial(data, index: int | None = None) -> Trial:
     if unknown:
         raise SceneError(f"{where}: unknown field(s) {sorted(unknown)}")
     task = data.get("task")
-    if task not in TASK_NAMES:
-        raise SceneError(f"{where}: field 'task' is {task!r}; known tasks are {list(TASK_NAMES)}")
+    if task not in TASK_NAMES and task not in task_names():
+        raise SceneError(f"{where}: field 'task' is {task!r}; known tasks are {list(task_names())}")
     objects = data.get("objects")
     if not isinstance(objects, list) or not objects:
         raise SceneError(f"{where}: field 'objects' must be a non-empty list")
@@ -552,6 +674,8 @@ def _demo_scenes(demo_scenes) -> Dict[str, Trial]:
     scenes: Dict[str, Trial] = {}
     for trial in demo_scenes:
         scenes.setdefault(trial.task, trial)
+    for task, trial in registered_scenes().items():  # after the shipped: their draws stay the same
+        scenes.setdefault(task, trial)
     return scenes
 
 
@@ -560,7 +684,7 @@ def generator_settings(seed: int, trials: int, tasks=None, distractors: float = 
                        max_attempts: int = 100) -> GeneratorSettings:
     """Check a generator request; raise :class:`GenerationError` naming what is wrong."""
     scenes = _demo_scenes(demo_scenes)
-    known = [t for t in scenes if t in TASK_NAMES]
+    known = [t for t in scenes if t in task_names()]
     # two-object tasks only when named: a seed's default suite stays the one drawn before them
     tasks = tuple([t for t in known if t in OBJECT_NAMES] if not tasks else tasks)
     unknown = [t for t in tasks if t not in known]
@@ -600,7 +724,8 @@ def generate_suite(seed: int, trials: int, tasks=None, distractors: float = 1 / 
     trials : int
         Spread evenly over ``tasks`` (trial ``i`` is of ``tasks[i % len(tasks)]``).
     tasks : sequence of str, optional
-        Any task of ``demo_scenes`` that has a task check (:data:`TASK_NAMES`). Default: every
+        Any task of ``demo_scenes`` that has a task check (:func:`task_names`: the shipped and
+        the registered, whose demonstration scenes join ``demo_scenes``'). Default: every
         single-object one (:data:`OBJECT_NAMES`); the two-object tasks (:data:`MULTISTAGE_TASKS`)
         are drawn when named, so that the default suite of a seed is the one it drew before them.
     distractors, clutter : float

@@ -12,18 +12,26 @@ the objects the package ships), ``tray/traybox.urdf`` made to fit the scene (:da
 arm reaches pointing down (x from 0.3 to about 0.62 m), and it has no mass, which PyBullet reads
 as static: dropped at 0.45 m it would hang in the air where it was dropped and never move when
 pushed.
+
+Your own object: :func:`register_object` names a URDF (one of ``pybullet_data``'s, such as the
+duck's ``duck_vhacd.urdf``, or a file of your own), its scale, mass and the turn that stands it
+upright; trials, suites and :class:`litebot.sim.World` then place it by name as they place the
+five. :func:`litebot.sim.tasks.register_task` gives it a task. A name LiteBot ships (an object,
+the tray, a task or a clutter name such as ``duck``) is refused, so the shipped scenes never
+change.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 import pybullet as p
 
-from ..rotations import euler_xyz_to_quat
-from ..scenes import ObjectSpec, is_clutter
+from ..rotations import euler_xyz_to_quat, quat_multiply
+from ..scenes import ObjectSpec, SceneError, is_clutter, load_plugins, register_object_name
 
 BALL_TINT = [0.0, 1.0, 1.0, 1.0]  # the thesis's code tinted the checker ball cyan
 DOMINO_COUNT = 10
@@ -54,17 +62,114 @@ CLUTTER_URDF = {
 }
 
 
+@dataclass(frozen=True)
+class RegisteredObject:
+    """An object of your own (:func:`register_object`): how to load it.
+
+    Attributes
+    ----------
+    name : str
+    urdf : str
+        A ``pybullet_data`` file name or a path to a URDF.
+    scale : float
+        PyBullet's ``globalScaling`` of the whole file.
+    mass_kg : float or None
+        The mass set after loading (None: the file's; a 0 there makes the body static).
+    upright_euler : tuple of 3 floats
+        Euler xyz (radians) turning the file's frame so that the object stands as it should
+        when a trial gives it ``euler`` (0, 0, yaw): the body's orientation is the trial's
+        turn times this one.
+    rgba : tuple of 4 floats or None
+        A colour for the whole body (None: the file's).
+    """
+
+    name: str
+    urdf: str
+    scale: float = 1.0
+    mass_kg: Optional[float] = None
+    upright_euler: tuple = (0.0, 0.0, 0.0)
+    rgba: Optional[tuple] = None
+
+
+_REGISTERED: Dict[str, RegisteredObject] = {}
+
+
+def register_object(name: str, urdf: str, scale: float = 1.0, mass_kg: Optional[float] = None,
+                    upright_euler: Sequence[float] = (0.0, 0.0, 0.0),
+                    rgba: Optional[Sequence[float]] = None) -> RegisteredObject:
+    """Teach LiteBot an object it has never seen, so that trials, suites and ``World`` place it.
+
+    Parameters
+    ----------
+    name : str
+        How trials name it; not one LiteBot ships (``lego``... , ``tray``, a task, or clutter
+        such as ``duck``: register pybullet_data's duck as e.g. ``toy_duck``). Registering a
+        name again replaces it (a notebook cell run twice).
+    urdf : str
+        A ``pybullet_data`` file (``"duck_vhacd.urdf"``) or a path to a URDF of your own.
+    scale : float
+        Scales the whole file (PyBullet's ``globalScaling``): the Panda's fingers open 8 cm.
+    mass_kg : float, optional
+        Its mass, kilograms (the file's when None; a file's 0 means a static body).
+    upright_euler : sequence of 3 floats
+        Euler xyz in radians that stand the file's frame upright (a mesh modelled y-up, as the
+        duck's, needs ``(pi / 2, 0, 0)``); a trial's ``euler`` turns the object from there.
+    rgba : sequence of 4 floats, optional
+        A colour, red, green, blue, alpha in [0, 1].
+
+    Returns
+    -------
+    RegisteredObject
+
+    Raises
+    ------
+    litebot.scenes.SceneError
+        For a name LiteBot ships, or a URDF that is no file here nor in ``pybullet_data``.
+
+    Examples
+    --------
+    >>> duck = register_object("toy_duck", "duck_vhacd.urdf", scale=0.8, mass_kg=0.05,
+    ...                        upright_euler=(1.5708, 0.0, 0.0))
+    >>> urdf_path("toy_duck")
+    'duck_vhacd.urdf'
+    """
+    import pybullet_data
+
+    if not (Path(urdf).is_file() or (Path(pybullet_data.getDataPath()) / urdf).is_file()):
+        raise SceneError(f"object {name!r}: no URDF {urdf!r} here nor in pybullet_data "
+                         f"({pybullet_data.getDataPath()})")
+    if not scale > 0 or (mass_kg is not None and not mass_kg > 0):
+        raise SceneError(f"object {name!r}: scale and mass_kg must be positive, got {scale}, {mass_kg}")
+    register_object_name(name)
+    urdf = str(Path(urdf).resolve()) if Path(urdf).is_file() else urdf
+    obj = RegisteredObject(name, urdf, float(scale), None if mass_kg is None else float(mass_kg),
+                           tuple(float(a) for a in upright_euler),
+                           None if rgba is None else tuple(float(c) for c in rgba))
+    _REGISTERED[name] = obj
+    return obj
+
+
+def registered_object(name: str) -> Optional[RegisteredObject]:
+    """The :class:`RegisteredObject` of ``name``, or None for a shipped or unknown name."""
+    if name not in _REGISTERED and name not in URDF and not is_clutter(name):
+        load_plugins()
+    return _REGISTERED.get(name)
+
+
 def urdf_path(name: str) -> str:
     """The pybullet_data file of an object or clutter name (``random-042`` is
-    ``random_urdfs/042/042.urdf``)."""
+    ``random_urdfs/042/042.urdf``), or a registered object's URDF."""
     if name in URDF:
         return URDF[name]
+    if registered_object(name) is not None:
+        return _REGISTERED[name].urdf
     if name in CLUTTER_URDF:
         return CLUTTER_URDF[name]
     if is_clutter(name):
         number = name.split("-", 1)[1]
         return f"random_urdfs/{number}/{number}.urdf"
-    raise KeyError(f"no object {name!r}; known are {sorted(URDF) + sorted(CLUTTER_URDF)} and random-NNN")
+    raise KeyError(f"no object {name!r}; known are {sorted(URDF) + sorted(_REGISTERED) + sorted(CLUTTER_URDF)} "
+                   "and random-NNN")
 
 
 @dataclass
@@ -151,12 +256,28 @@ def _fix_inertia(body: int, client: int) -> None:
 
 
 def _load(name: str, position, quat, client: int) -> int:
+    own = registered_object(name)
+    if own is not None:
+        return _load_registered(own, position, quat, client)
     body = p.loadURDF(urdf_path(name), list(position), list(quat),
                       globalScaling=SCALE.get(name, 1.0), physicsClientId=client)
     if name == "ball":
         p.changeVisualShape(body, -1, rgbaColor=BALL_TINT, physicsClientId=client)
     if name in MASS_KG:
         p.changeDynamics(body, -1, mass=MASS_KG[name], physicsClientId=client)
+    _fix_inertia(body, client)
+    return body
+
+
+def _load_registered(own: RegisteredObject, position, quat, client: int) -> int:
+    """A registered object: the trial's turn times its upright turn, scaled, mass and colour set."""
+    quat = quat_multiply(quat, euler_xyz_to_quat(own.upright_euler))
+    body = p.loadURDF(own.urdf, list(position), [float(q) for q in quat],
+                      globalScaling=own.scale, physicsClientId=client)
+    if own.rgba is not None:
+        p.changeVisualShape(body, -1, rgbaColor=list(own.rgba), physicsClientId=client)
+    if own.mass_kg is not None:
+        p.changeDynamics(body, -1, mass=own.mass_kg, physicsClientId=client)
     _fix_inertia(body, client)
     return body
 

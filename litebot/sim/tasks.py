@@ -24,13 +24,14 @@ into it):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable, Dict, Optional, Sequence
 
 import numpy as np
 import pybullet as p
 
 from ..camera import transform_points
 from ..rotations import invert_pose
-from ..scenes import MULTISTAGE_TASKS, TASK_NAMES
+from ..scenes import MULTISTAGE_TASKS, TASK_NAMES, load_plugins, register_task_name, task_names
 from .objects import tray_geometry
 from .panda import FINGER_JOINTS
 from .world import TABLE_TOP_Z, World
@@ -69,8 +70,10 @@ def _between_fingers(world: World, body: int) -> bool:
     return all(f in touching for f in FINGER_JOINTS)
 
 
-def check_pick(world: World, name: str, hold_s: float = HOLD_S) -> TaskOutcome:
-    """The pick check: hold for ``hold_s`` seconds, then object >= 10 cm up and between fingers.
+def check_pick(world: World, name: str, hold_s: float = HOLD_S, lift_m: float = LIFT_M,
+               task: Optional[str] = None) -> TaskOutcome:
+    """The pick check: hold for ``hold_s`` seconds, then object >= ``lift_m`` (10 cm) up and
+    between the fingers. ``task`` names the outcome (``name`` by default).
 
     ``details``: ``lift_m`` and ``held`` at the end of the hold; ``held_start`` and
     ``lift_start_m`` when the hold began (whether the object was between the fingers at all).
@@ -83,11 +86,11 @@ def check_pick(world: World, name: str, hold_s: float = HOLD_S) -> TaskOutcome:
     world.step(int(hold_s / world.time_step))
     z = float(world.object_pose(name)[2, 3])
     held = _between_fingers(world, body)
-    lifted = z - z0 >= LIFT_M
+    lifted = z - z0 >= lift_m
     ok = held and lifted
     msg = (f"{name} lifted {100 * (z - z0):.1f} cm and {'held' if held else 'not held'} "
            f"between the fingers after {hold_s:.0f} s")
-    return TaskOutcome(name, ok, msg, {"lift_m": z - z0, "held": held, "held_start": held_start,
+    return TaskOutcome(task or name, ok, msg, {"lift_m": z - z0, "held": held, "held_start": held_start,
                                        "lift_start_m": lift_start})
 
 
@@ -175,10 +178,98 @@ def check_on_top(world: World, task: str, name: str, base: str,
                                        "tilt_deg": tilt, "held": held})
 
 
+@dataclass(frozen=True)
+class RegisteredTask:
+    """A task of your own (:func:`register_task`).
+
+    Attributes
+    ----------
+    name : str
+    check : callable
+        ``check(world) -> TaskOutcome`` (or anything truthy on success), run when the run ends.
+    objects : tuple of str
+        The object it manipulates (one: a single-stage task).
+    grasp : callable or None
+        ``grasp(world) -> X_WE``, ndarray of shape (4, 4): where the scripted solution closes
+        the fingers, from ground truth (None: from above, at the object's centre).
+    solve : callable or None
+        ``solve(world) -> keyframes``: a whole scripted solution instead of the pick at ``grasp``.
+    """
+
+    name: str
+    check: Callable
+    objects: tuple
+    grasp: Optional[Callable] = None
+    solve: Optional[Callable] = None
+
+
+_REGISTERED: Dict[str, RegisteredTask] = {}
+
+
+def register_task(name: str, check: Callable, objects: Optional[Sequence[str]] = None,
+                  demo_scene=None, grasp: Optional[Callable] = None,
+                  solve: Optional[Callable] = None) -> RegisteredTask:
+    """Teach LiteBot a task of your own: its check, its scripted solution, its demo scene.
+
+    Parameters
+    ----------
+    name : str
+        The task's name (trial ids are ``<name>-...``); it may be its object's name.
+    check : callable
+        ``check(world) -> TaskOutcome``: success read from ground truth when a run ends (e.g.
+        ``lambda world: check_pick(world, "toy_duck", lift_m=0.05, task=name)``).
+    objects : sequence of str, optional
+        The registered object it manipulates (:func:`litebot.sim.objects.register_object`);
+        ``(name,)`` by default. One object: the task has one stage.
+    demo_scene : dict or litebot.scenes.Trial, optional
+        The scene its demonstration is recorded in, a trial of this task: ``litebot suite``
+        draws fresh trials around it (:func:`litebot.scenes.generate_suite`).
+    grasp : callable, optional
+        ``grasp(world) -> X_WE`` (4, 4): the scripted solution's grasp; it comes down from 12 cm
+        above, closes the fingers and lifts 15 cm, as :func:`scripted_solution` does for the
+        shipped picks. Default: the hand pointing down at the object's centre.
+    solve : callable, optional
+        ``solve(world) -> keyframes`` instead, for a task that is no pick.
+
+    Returns
+    -------
+    RegisteredTask
+
+    Raises
+    ------
+    litebot.scenes.SceneError
+        For a name LiteBot ships, an unknown object or a demo scene of another task.
+    """
+    objects = tuple(objects) if objects is not None else (name,)
+    if len(objects) != 1:
+        raise ValueError(f"task {name!r}: one object (a single-stage task), got {list(objects)}")
+    task = RegisteredTask(name, check, objects, grasp, solve)
+    _REGISTERED[name] = task
+    register_task_name(name, objects, demo_scene)
+    return task
+
+
+def registered_task(name: str) -> Optional[RegisteredTask]:
+    """The :class:`RegisteredTask` of ``name``, or None for a shipped or unknown task."""
+    if name not in _REGISTERED and name not in TASK_NAMES:
+        load_plugins()
+    return _REGISTERED.get(name)
+
+
+def _check_registered(world: World, own: RegisteredTask) -> TaskOutcome:
+    outcome = own.check(world)
+    if isinstance(outcome, TaskOutcome):
+        return outcome
+    return TaskOutcome(own.name, bool(outcome), f"{own.name}: the check said {outcome!r}")
+
+
 def check(world: World, task: str) -> TaskOutcome:
-    """The success check of ``task`` in ``world``."""
+    """The success check of ``task`` in ``world`` (a registered task's own, :func:`register_task`)."""
     if task not in TASK_NAMES:
-        raise ValueError(f"unknown task {task!r}; known tasks are {list(TASK_NAMES)}")
+        own = registered_task(task)
+        if own is None:
+            raise ValueError(f"unknown task {task!r}; known tasks are {list(task_names())}")
+        return _check_registered(world, own)
     if task == "domino":
         return check_domino(world)
     if task in MULTISTAGE_TASKS:
@@ -198,6 +289,19 @@ def _down(yaw: float, position) -> np.ndarray:
     X[:3, :3] = np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
     X[:3, 3] = position
     return X
+
+
+def pointing_down(position, yaw: float = 0.0) -> np.ndarray:
+    """X_WE of the hand pointing straight down at ``position`` (metres), turned ``yaw`` radians
+    about the vertical: yaw 0 closes the fingers along the world's y. For a ``grasp`` of
+    :func:`register_task`.
+
+    Examples
+    --------
+    >>> pointing_down([0.6, 0.0, 0.45])[:3, 2].tolist()
+    [0.0, 0.0, -1.0]
+    """
+    return _down(yaw, np.asarray(position, dtype=float))
 
 
 def _yaw(X: np.ndarray) -> float:
@@ -251,6 +355,9 @@ def scripted_solution(world: World, task: str):
 
     Returns the list of (end-effector pose, gripper closed) keyframes it executed.
     """
+    own = registered_task(task) if task not in TASK_NAMES else None
+    if own is not None and own.solve is not None:
+        return own.solve(world)
     keyframes = []
 
     def go(X, closed=None):
@@ -275,8 +382,11 @@ def scripted_solution(world: World, task: str):
         go(_down(yaw + np.pi / 2, base - 0.05 * line_x))
         go(_down(yaw + np.pi / 2, base + 0.03 * line_x))
         return keyframes
-    picked = MULTISTAGE_TASKS.get(task, (task,))[0]
-    X_grasp = grasp_pose(world, picked)
+    picked = MULTISTAGE_TASKS.get(task, (task,))[0] if own is None else own.objects[0]
+    if own is None:
+        X_grasp = grasp_pose(world, picked)
+    else:
+        X_grasp = own.grasp(world) if own.grasp is not None else _down(0.0, world.object_pose(picked)[:3, 3])
     go(up(X_grasp, 0.12), closed=False)
     go(X_grasp)
     go(X_grasp, closed=True)

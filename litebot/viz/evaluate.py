@@ -9,7 +9,7 @@ from typing import Dict, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..scenes import TASK_NAMES
+from ..scenes import task_names
 
 
 def _success_bars(ax, runs, tasks) -> None:
@@ -37,7 +37,7 @@ def success_figure(results: dict, figsize=(8.0, 3.6)) -> Figure:
     matplotlib.figure.Figure
     """
     runs = results["runs"]
-    tasks = [t for t in TASK_NAMES if any(t in r["summary"]["per_task"] for r in runs)]
+    tasks = [t for t in task_names() if any(t in r["summary"]["per_task"] for r in runs)]
     fig = Figure(figsize=figsize)
     ax = fig.add_subplot()
     _success_bars(ax, runs, tasks)
@@ -89,7 +89,7 @@ def success_comparison_figure(results: dict, thesis_results: dict, figsize=(11.0
     """
     fig = Figure(figsize=figsize)
     axes = fig.subplots(1, 2, sharey=True)
-    tasks = [t for t in TASK_NAMES if any(t in r["summary"]["per_task"] for r in results["runs"])]
+    tasks = [t for t in task_names() if any(t in r["summary"]["per_task"] for r in results["runs"])]
     for ax, res, title in ((axes[0], results, f"ours: suite {results['suite']!r}"),
                            (axes[1], thesis_results, "thesis: Figure 4.6 (Table 4.2's s)")):
         runs = res["runs"]
