@@ -32,6 +32,7 @@ import importlib.util
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Tuple
@@ -91,10 +92,12 @@ def load_plugins(paths=None) -> list:
             if spec is None:
                 raise SceneError(f"plugin {path!r}: not a Python file")
             module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module  # as an import would: its dataclasses, pickling
             try:
                 spec.loader.exec_module(module)
             except FileNotFoundError:
                 _LOADED_PLUGINS.discard(key)
+                del sys.modules[spec.name]
                 raise SceneError(f"plugin {path!r}: no such file") from None
         else:
             importlib.import_module(key)
@@ -106,10 +109,10 @@ def use_plugin(path) -> None:
     """Import plugin ``path`` here and name it in ``LITEBOT_PLUGINS``, so that the processes
     started from now on (a suite's checks, an evaluation's workers and worlds) import it too."""
     path = str(Path(path).resolve()) if str(path).endswith(".py") else str(path)
+    load_plugins([path])  # a missing file raises here, before any child is told of it
     listed = [x for x in os.environ.get(PLUGINS_ENV, "").split(os.pathsep) if x]
     if path not in listed:
         os.environ[PLUGINS_ENV] = os.pathsep.join(listed + [path])
-    load_plugins([path])
 
 
 def _check_new_name(name: str, kind: str) -> None:
