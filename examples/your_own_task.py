@@ -43,10 +43,10 @@ DEMO_SCENE = {"id": f"{NAME}-demo", "task": NAME,
 #: Start pose of the recording: the wrist camera's axis through table point (x, y), the end
 #: effector at this height (metres), yaw 0.
 START = (0.5, 0.0, 0.6)
-#: The presses that record the demonstration, as at the panel: context; 6 cm on along x (the
-#: camera sits 6 cm off the hand), 4 cm down, keyframe; 10.8 cm down to 3 cm above the table,
-#: keyframe; close, keyframe; 15 cm up, keyframe.
-RECIPE = ["context", "step 0.02", "+x*3", "-z*2", "keyframe", "step 0.036", "-z*3", "keyframe",
+#: The presses that record the demonstration, as at the panel (its step slider in 0.5 cm steps):
+#: context; 6 cm on along x (the camera sits 6 cm off the hand), 4 cm down, keyframe; 11 cm
+#: down, the fingers 2.8 cm above the table, keyframe; close, keyframe; 15 cm up, keyframe.
+RECIPE = ["context", "step 0.02", "+x*3", "-z*2", "keyframe", "step 0.055", "-z*2", "keyframe",
           "gripper", "keyframe", "step 0.05", "+z*3", "keyframe"]
 
 
