@@ -168,8 +168,8 @@ def urdf_path(name: str) -> str:
     if is_clutter(name):
         number = name.split("-", 1)[1]
         return f"random_urdfs/{number}/{number}.urdf"
-    raise KeyError(f"no object {name!r}; known are {sorted(URDF) + sorted(_REGISTERED) + sorted(CLUTTER_URDF)} "
-                   "and random-NNN")
+    known = sorted(URDF) + sorted(_REGISTERED) + sorted(CLUTTER_URDF)
+    raise KeyError(f"no object {name!r}; known are {known} and random-NNN")
 
 
 @dataclass

@@ -385,8 +385,10 @@ def scripted_solution(world: World, task: str):
     picked = MULTISTAGE_TASKS.get(task, (task,))[0] if own is None else own.objects[0]
     if own is None:
         X_grasp = grasp_pose(world, picked)
-    else:
-        X_grasp = own.grasp(world) if own.grasp is not None else _down(0.0, world.object_pose(picked)[:3, 3])
+    elif own.grasp is not None:
+        X_grasp = own.grasp(world)
+    else:  # from above, at the object's centre
+        X_grasp = _down(0.0, world.object_pose(picked)[:3, 3])
     go(up(X_grasp, 0.12), closed=False)
     go(X_grasp)
     go(X_grasp, closed=True)
