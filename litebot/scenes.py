@@ -19,8 +19,9 @@ and :func:`generate_suite` draws fresh ones around the demonstrations' scenes.
 
 Your own object and task (thesis 5.5: the thesis's suite was limited by the simulator's
 built-in objects): :func:`litebot.sim.objects.register_object` and
-:func:`litebot.sim.tasks.register_task` add them, and this module then reads, checks and draws trials of them as it does the shipped ones
-(:func:`object_names`, :func:`task_names`). A child process (a suite's checks, an evaluation's
+:func:`litebot.sim.tasks.register_task` add them, and this module then reads, checks and
+draws trials of them as it does the shipped ones (:func:`object_names`, :func:`task_names`).
+A child process (a suite's checks, an evaluation's
 workers and worlds) learns them from the files named in ``LITEBOT_PLUGINS``
 (:func:`load_plugins`), which ``litebot suite/eval/run --plugin FILE`` sets.
 """
