@@ -21,9 +21,9 @@ Your own object and task (thesis 5.5: the thesis's suite was limited by the simu
 built-in objects): :func:`litebot.sim.objects.register_object` and
 :func:`litebot.sim.tasks.register_task` add them, and this module then reads, checks and
 draws trials of them as it does the shipped ones (:func:`object_names`, :func:`task_names`).
-A child process (a suite's checks, an evaluation's
-workers and worlds) learns them from the files named in ``LITEBOT_PLUGINS``
-(:func:`load_plugins`), which ``litebot suite/eval/run --plugin FILE`` sets.
+A child process (a suite's checks, an evaluation's workers and worlds) learns them from the
+files named in ``LITEBOT_PLUGINS`` (:func:`load_plugins`), which ``litebot suite/eval/run
+--plugin FILE`` sets.
 """
 
 from __future__ import annotations
