@@ -1292,12 +1292,22 @@ class ObjectPoints:
         ``"cloud"``, seconds.
     counts : OrderedDict of str -> int
         ``"points_demo"``, ``"points_live"``.
+    cloud_live : ObjectCloud or None
+        The live foreground lifted and clustered (for a figure of the clusters).
+    picked : ndarray of bool, shape (len(cloud_live.p_W),), or None
+        Which of its points were picked as the object's cluster (before a one-part object's
+        clutter on the table is left out, :func:`_main_part`; ``dst`` is what remains).
+    picked_demo : ndarray of bool, shape (len(demo.cloud.p_W),), or None
+        The same on the demonstration's cloud (:attr:`DemoFeatures.cloud`): ``src``'s points.
     """
 
     src: np.ndarray
     dst: np.ndarray
     seconds: OrderedDict
     counts: OrderedDict
+    cloud_live: ObjectCloud | None = None
+    picked: np.ndarray | None = None
+    picked_demo: np.ndarray | None = None
 
 
 def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
@@ -1319,7 +1329,8 @@ def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
     if demo.parts == 1:
         dst = dst[_main_part(dst, src, config.part_m)]
     seconds = OrderedDict(cloud=time.perf_counter() - t0)
-    return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)))
+    return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)),
+                        cloud_live, picked, in_demo)
 
 
 @dataclass(frozen=True)
@@ -1501,6 +1512,40 @@ def _fail(stages: list, message: str, **kw) -> MotionEstimate:
     return _result(stages, np.eye(4), "", message, **kw)
 
 
+@dataclass(frozen=True)
+class EstimateStages:
+    """Every stage of one :func:`estimate_motion`, as it ran (:func:`estimate_stages`), for a
+    notebook that shows them one by one.
+
+    Attributes
+    ----------
+    demo : DemoFeatures
+        The demonstration's side (:func:`prepare_demo`).
+    foreground : LiveForeground or None
+        Stage 1; None when the demonstration could not be used.
+    keypoints : LiveKeypoints or None
+    matched : KeypointMatches or None
+    solve : KeypointSolve or None
+        Stages 2-4; None when an earlier stage ended the estimate.
+    points : ObjectPoints or None
+    fitted : ICPFit or None
+    decision : Decision or None
+        Stages 5-6 (with ``config.use_icp``); None otherwise.
+    estimate : MotionEstimate
+        What :func:`estimate_motion` returns.
+    """
+
+    demo: DemoFeatures
+    foreground: LiveForeground | None
+    keypoints: LiveKeypoints | None
+    matched: KeypointMatches | None
+    solve: KeypointSolve | None
+    points: ObjectPoints | None
+    fitted: ICPFit | None
+    decision: Decision | None
+    estimate: MotionEstimate
+
+
 def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
                     demo_features: DemoFeatures | None = None,
                     prior: np.ndarray | None = None) -> MotionEstimate:
@@ -1531,18 +1576,30 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
         ``X_motion`` maps demo-scene world points onto live ones. Falsy with a message when there
         is no foreground, no keypoints and no ICP, or fewer than three lifted matches without ICP.
     """
+    return estimate_stages(obs_demo, obs_live, config, demo_features, prior).estimate
+
+
+def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(),
+                    demo_features: DemoFeatures | None = None,
+                    prior: np.ndarray | None = None) -> EstimateStages:
+    """:func:`estimate_motion` with every stage's result kept (:class:`EstimateStages`); the
+    same arguments, and ``.estimate`` is its result."""
+    none = dict(foreground=None, keypoints=None, matched=None, solve=None, points=None,
+                fitted=None, decision=None)
     demo = demo_features if demo_features is not None else prepare_demo(obs_demo, config)
     if not demo:
-        return _fail([], demo.message)
+        return EstimateStages(demo, **none, estimate=_fail([], demo.message))
     obs_demo = without_near(obs_demo, config.min_depth_m)
     obs_live = without_near(obs_live, config.min_depth_m)
     fg = _live_foreground(obs_live, config)
     if not fg:
-        return _fail([fg], fg.message)
+        return EstimateStages(demo, **{**none, "foreground": fg}, estimate=_fail([fg], fg.message))
     keypoints = _live_keypoints(obs_live, fg.foreground, demo, config)
     matched = _keypoint_matches(keypoints.features, demo, obs_live, obs_demo, fg.foreground, config)
     solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
     stages = [fg, keypoints, matched, solve]
+    kept = dict(foreground=fg, keypoints=keypoints, matched=matched, solve=solve, points=None,
+                fitted=None, decision=None)
     kw = dict(n_inliers=solve.n_inliers, inlier_share=solve.inlier_share, rms_keypoints=solve.rms,
               alignment=solve.alignment, matches=matched.matches, lifted=solve.lifted,
               foreground=fg.foreground)
@@ -1552,8 +1609,10 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
             why = (solve.alignment.message if solve.alignment is not None else
                    f"{solve.counts.get('lifted', 0)} lifted matches (need 3)" if matched.matches else
                    "no keypoint matches" if f_live else f"no live keypoints ({f_live.message})")
-            return _fail(stages, f"no keypoint estimate: {why}", **kw)
-        return _result(stages, solve.alignment.as_matrix(), "keypoints", **kw)
+            return EstimateStages(demo, **kept,
+                                  estimate=_fail(stages, f"no keypoint estimate: {why}", **kw))
+        return EstimateStages(demo, **kept, estimate=_result(stages, solve.alignment.as_matrix(),
+                                                             "keypoints", **kw))
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
     points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config)
@@ -1562,15 +1621,19 @@ def estimate_motion(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
                      matched.matches)
     decision = _decide(fitted, ctx, config, demo.parts, prior)
     stages += [points, fitted, decision]
+    kept.update(points=points, fitted=fitted, decision=decision)
     residuals = dict(fitted.residuals)
     if decision.free_space is not None:
         residuals["free_space"] = decision.free_space
     chosen = decision.fit
     if not chosen:
         if solve.reliable:
-            return _result(stages, solve.alignment.as_matrix(), "keypoints", residuals=residuals,
-                           **kw)
-        return _fail(stages, f"no estimate: keypoints unreliable ({solve.n_inliers} inliers) and "
-                     f"ICP failed: {chosen.message}", residuals=residuals, **kw)
-    return _result(stages, chosen.X, decision.decided, rms_icp=chosen.rms, residuals=residuals,
-                   icp=chosen, **kw)
+            result = _result(stages, solve.alignment.as_matrix(), "keypoints",
+                             residuals=residuals, **kw)
+        else:
+            result = _fail(stages, f"no estimate: keypoints unreliable ({solve.n_inliers} "
+                           f"inliers) and ICP failed: {chosen.message}", residuals=residuals, **kw)
+    else:
+        result = _result(stages, chosen.X, decision.decided, rms_icp=chosen.rms,
+                         residuals=residuals, icp=chosen, **kw)
+    return EstimateStages(demo, **kept, estimate=result)
