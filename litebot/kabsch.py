@@ -185,11 +185,23 @@ def modified_kabsch_umeyama(P: np.ndarray, Q: np.ndarray, weights: np.ndarray | 
 
     Two modifications against Umeyama (1991): no scale ``c`` (the object cannot change size, and
     perspective makes the estimate of ``c`` unreliable), and the translation is the difference of
-    the centroids rather than ``p_bar - c R q_bar``. The thesis applies rotations about the
-    object's (the end effector's) own position, not about the world origin, so rotation and
-    translation are independent: spin in place, then move. The full motion maps a point ``q`` to
-    ``R (q - q_bar) + p_bar`` (see :meth:`Alignment.apply`; :meth:`Alignment.as_matrix` gives it
-    as a matrix about the origin).
+    the centroids rather than ``p_bar - c R q_bar``. With that ``t`` the rotation is about the
+    points' centroid ``q_bar``: the full motion maps a point ``q`` to ``R (q - q_bar) + p_bar``
+    (see :meth:`Alignment.apply`; :meth:`Alignment.as_matrix` gives the same motion as a matrix
+    about the origin). Both forms describe one motion; only the point the rotation is about
+    differs.
+
+    How to move the hand by it. The thesis (3.8, Algorithm 2 lines 7-9) turns the end effector
+    in place, about its own position ``E``, and moves it by ``t``, as if rotation and translation
+    were independent steps. They are not: the motion turns the hand about the centroid
+    ``q_bar``, which carries ``E`` to ``R (E - q_bar) + p_bar = E + t + (R - I)(E - q_bar)``.
+    Turning in place misses by ``(R - I)(E - q_bar)``, of length ``2 sin(theta / 2)`` times
+    ``E``'s distance from the vertical through ``q_bar`` for a yaw ``theta``: 6 cm for a 60 degree
+    turn with the camera 6 cm off the hand, looking at the object. Only when ``R = I`` or the
+    hand stands above the centroid are the two the same. LiteBot's closed loop
+    (:func:`litebot.align.closed_loop`) composes instead: ``X_WE_target = X_motion X_WE_demo``
+    with ``X_motion = as_matrix()``, the whole rigid motion applied to the hand's pose;
+    :func:`litebot.align.thesis_loop` keeps the thesis's move, to reproduce it.
 
     Argument order (the end of 3.8). The function moves ``Q`` onto ``P``. It would seem natural
     to pass the demonstration points as P and the live points as Q: that says how the live points
@@ -198,7 +210,14 @@ def modified_kabsch_umeyama(P: np.ndarray, Q: np.ndarray, weights: np.ndarray | 
     rotate it by ``R^-1 = R^T``. Swapping the inputs yields exactly that pair: with ``H`` replaced
     by ``H^T`` the SVD swaps U and V, so ``R`` becomes ``R^T``, and the centroid difference changes
     sign. LiteBot therefore passes the **live points as P and the demonstration points as Q**, and
-    moves the end effector by the ``t`` and ``R`` returned.
+    moves the end effector by the motion returned (about ``q_bar``, as above).
+
+    ``U`` and ``V^T`` are orthogonal but need not be rotations: either may have determinant -1
+    (the SVD's signs are arbitrary), and when ``det(U) det(V^T) = -1`` the best orthogonal map
+    ``U V^T`` is a reflection. That happens with mirrored points, and readily with nearly
+    coplanar ones under noise: the smallest singular value is then noise, and its sign a coin
+    toss. ``S`` flips the axis of that smallest singular value, the rotation nearest the
+    reflection (lines 6-9).
 
     Parameters
     ----------
