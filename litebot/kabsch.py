@@ -216,8 +216,9 @@ def modified_kabsch_umeyama(P: np.ndarray, Q: np.ndarray, weights: np.ndarray | 
     (the SVD's signs are arbitrary), and when ``det(U) det(V^T) = -1`` the best orthogonal map
     ``U V^T`` is a reflection. That happens with mirrored points, and readily with nearly
     coplanar ones under noise: the smallest singular value is then noise, and its sign a coin
-    toss. ``S`` flips the axis of that smallest singular value, the rotation nearest the
-    reflection (lines 6-9).
+    toss. ``S`` flips the axis of that smallest singular value (lines 6-9): ``U S V^T`` is then
+    the rotation that fits the points best (Umeyama 1991), the flip costing least along the axis
+    the points constrain least.
 
     Parameters
     ----------

@@ -107,14 +107,15 @@ def draw_lifted_matches(ax, lifted: Lifted, X_true: np.ndarray, tol_m: float = 0
     """Seen from above (world x, y): each lifted match's live point, and its demonstration
     point carried by the true motion, joined; green when within ``tol_m`` (:func:`right_matches`).
     Returns the right-match mask."""
+    from matplotlib.collections import LineCollection
+
     right = right_matches(lifted, X_true, tol_m)
     if len(right):
         moved = transform_points(np.asarray(X_true, float), lifted.p_demo_W)
         for ok, colour in ((False, WRONG), (True, RIGHT)):
             sel = right == ok
             segs = np.stack([lifted.p_live_W[sel, :2], moved[sel, :2]], axis=1)
-            for a, b in segs:
-                ax.plot([a[0], b[0]], [a[1], b[1]], color=colour, lw=0.5, alpha=0.6)
+            ax.add_collection(LineCollection(segs, colors=colour, linewidths=0.5, alpha=0.6))
             ax.scatter(lifted.p_live_W[sel, 0], lifted.p_live_W[sel, 1], s=5, c=colour,
                        label=f"{'right' if ok else 'wrong'}: {int(sel.sum())}")
         ax.legend(fontsize=7, loc="best")
