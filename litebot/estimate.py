@@ -6,6 +6,10 @@ both ends to world coordinates and solves the modified Kabsch-Umeyama (3.8, Algo
 plain simulated objects that is where it fails: the lego's studs repeat four times (4 of 84 GMS
 matches right, the rotation 87-94 degrees off) and the plain red mug has nothing to match at all
 (0 of 87 right, 22-47 degrees off); the mug's yaw is told by its handle, which is in the depth.
+(Those counts were taken with this module's first version and their settings were not kept;
+notebook 07 measures the mug again on the shipped demonstration and trial ``mug-1`` of
+``data/suites/thesis.json``: 17 of 90 cross-checked matches within 1 cm of the truth, and none
+of the 3 that GMS keeps.)
 
 :func:`estimate_motion` therefore runs the thesis's stages and then lets the depth decide:
 
