@@ -22,11 +22,25 @@ SCRIPT = ROOT / "examples" / "your_own_task.py"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
+def _registries():
+    import litebot.scenes as scenes
+    import litebot.sim.objects as objects
+    import litebot.sim.tasks as tasks
+    return [scenes._USER_OBJECTS, scenes._USER_TASKS, scenes._USER_SCENES, scenes._LOADED_PLUGINS,
+            objects._REGISTERED, tasks._REGISTERED]
+
+
 @pytest.fixture(scope="module")
 def duck():
+    # The registries are the process's: restored afterwards, so that the duck does not follow
+    # later test modules into worlds of their own processes, which were never told of it.
+    saved = [r.copy() for r in _registries()]
     load_plugins([str(SCRIPT)])  # what --plugin and LITEBOT_PLUGINS do: it registers the duck
-    return next(m for name, m in sys.modules.items()
-                if name.startswith("litebot_plugin_") and getattr(m, "NAME", None) == "toy_duck")
+    yield next(m for name, m in sys.modules.items()
+               if name.startswith("litebot_plugin_") and getattr(m, "NAME", None) == "toy_duck")
+    for registry, before in zip(_registries(), saved):
+        registry.clear()
+        registry.update(before)
 
 
 def _draw(suite):
