@@ -25,3 +25,25 @@ def test_controls_feed_the_next_run_and_say_so():
     panel.rerun()
     assert seen[-1].align.threshold_mm == 10.0 and seen[-1].transfer == "paper"
     assert panel.children[2].value == ""  # nothing pending once it ran with them
+
+
+def test_error_curve_is_sized_to_the_panel():
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from litebot.viz.run import ERROR_CURVE_SIZE
+    from litebot.widgets.run import FIGURE_DPI
+
+    align = SimpleNamespace(errors_mm=np.array([40.0, 6.0, 0.8]), loop="closed", converged=True,
+                            iterations=[None] * 3, align_seconds=0.3)
+    panel = run_panel(lambda config: SimpleNamespace(status="executed", message="", align=align),
+                      preset("default"))
+    panel.rerun()
+    width_in, height_in = panel.state["figure_inches"]
+    assert (width_in, height_in) == ERROR_CURVE_SIZE and width_in <= 5.0 and height_in <= 3.0
+    png = Image.open(io.BytesIO(panel.state["figure_png"]))
+    assert png.size == (round(width_in * FIGURE_DPI), round(height_in * FIGURE_DPI))  # 288 x 187 px
+    image = panel.children[-1]
+    assert image.layout.width == f"{png.size[0]}px" and image.layout.height == f"{png.size[1]}px"

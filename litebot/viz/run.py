@@ -1,5 +1,7 @@
 """Figures of a LiteBot run: the alignment error curve, match drawings per iteration, the
-transferred trajectories, and an animated GIF of the run recorded through the robot protocol."""
+transferred trajectories, outcomes against a setting (:func:`sweep_figure`), and an animated GIF
+of the run recorded through the robot protocol (:class:`FrameRecorder`); and a robot that
+overshoots every move (:class:`OvershootingRobot`), to show the closed loop diverging."""
 
 from __future__ import annotations
 
@@ -10,7 +12,8 @@ import numpy as np
 
 from ..demo import keyframes_to_poses
 from ..robot import capture as robot_capture
-from ..rotations import matrix_to_quat, pose_to_matrix, quat_slerp
+from ..rotations import (axis_angle_to_quat, matrix_to_quat, pose_to_matrix, quat_slerp,
+                         quat_to_axis_angle, quat_to_matrix)
 
 
 def draw_error_curve(ax, align_result, threshold_mm: Optional[float] = None):
@@ -27,11 +30,69 @@ def draw_error_curve(ax, align_result, threshold_mm: Optional[float] = None):
     return ax
 
 
-def error_curve_figure(align_result, threshold_mm: Optional[float] = None):
+#: Size of :func:`error_curve_figure`, inches (width, height): a panel's width, not a page's.
+ERROR_CURVE_SIZE = (4.0, 2.6)
+
+
+def error_curve_figure(align_result, threshold_mm: Optional[float] = None,
+                       size=ERROR_CURVE_SIZE):
+    """:func:`draw_error_curve` on a figure of its own, ``size`` inches (width, height).
+
+    A bare :class:`matplotlib.figure.Figure`, not pyplot's: it never shows itself in a notebook,
+    needs no closing and leaves no global state, so a panel can draw it again on every run.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    draw_error_curve(fig.subplots(), align_result, threshold_mm)
+    fig.tight_layout()
+    return fig
+
+
+#: What :func:`sweep_figure` draws per setting: (row field, how to reduce the trials, y label).
+SWEEP_PANELS = (("success", "mean", "success rate"), ("iterations", "mean", "iterations (mean)"),
+                ("matches", "mean", "matches, first capture"),
+                ("align_seconds", "median", "align time (s, median)"))
+
+
+def sweep_table(rows, setting: str) -> dict:
+    """The rows of one setting reduced over the trials: ``{field: (values, ys)}`` for each
+    field of :data:`SWEEP_PANELS`, values sorted, ndarray of shape (V,) each."""
+    mine = [r for r in rows if r.setting == setting]
+    values = np.array(sorted({r.value for r in mine}))
+    out = {}
+    for name, how, _ in SWEEP_PANELS:
+        reduce = np.nanmedian if how == "median" else np.nanmean
+        out[name] = (values, np.array([reduce([float(getattr(r, name)) for r in mine if r.value == v])
+                                       for v in values]))
+    return out
+
+
+def sweep_figure(rows, settings=None, marks=None):
+    """Outcomes against each setting of a sweep (:func:`litebot.sweep.sweep_settings`): one row
+    of axes per setting (success rate, mean iterations, mean matches of the first capture,
+    median alignment time), values on a log axis; ``marks`` = {setting: value} draws the
+    default's value as a dotted line. Returns the pyplot figure."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(4.5, 3.2))
-    draw_error_curve(ax, align_result, threshold_mm)
+    settings = list(dict.fromkeys(r.setting for r in rows)) if settings is None else list(settings)
+    fig, axes = plt.subplots(len(settings), len(SWEEP_PANELS), figsize=(10, 2.3 * len(settings)),
+                             squeeze=False)
+    for row_axes, setting in zip(axes, settings):
+        table = sweep_table(rows, setting)
+        n = len({r.trial for r in rows if r.setting == setting})
+        for ax, (name, _, label) in zip(row_axes, SWEEP_PANELS):
+            x, y = table[name]
+            ax.semilogx(x, y, "o-")
+            if marks and setting in marks:
+                ax.axvline(marks[setting], color="grey", ls=":", lw=1)
+            ax.set_xlabel(f"{setting} ({n} trials)", fontsize=8)
+            ax.set_ylabel(label, fontsize=8)
+            ax.tick_params(labelsize=7)
+            if name == "success":
+                ax.set_ylim(-0.05, 1.05)
     fig.tight_layout()
     return fig
 
@@ -150,3 +211,35 @@ class FrameRecorder:
     def close_gripper(self):
         self.robot.close_gripper()
         self.snap()
+
+
+class OvershootingRobot:
+    """A :class:`litebot.robot.Robot` that carries out every move ``gain`` times too far.
+
+    A commanded pose ``X`` from the current ``X0`` is the step ``X X0^-1``; this robot moves by
+    that step's translation times ``gain`` and its rotation (as a rotation vector) times
+    ``gain``, and reports where it really is. ``gain=1`` forwards the moves unchanged. Above 2
+    each correction lands farther on the other side than it started: a servo loop with too
+    much gain, or a hand-eye calibration off by a factor, which the closed loop's divergence
+    test exists for (:func:`litebot.align.closed_loop`). It has no reachability query, so
+    every step is commanded and the simulator is the judge.
+    """
+
+    def __init__(self, robot, gain: float = 2.5):
+        self.robot = robot
+        self.gain = float(gain)
+
+    def capture(self, window=None):
+        return robot_capture(self.robot, window)
+
+    def ee_pose(self):
+        return self.robot.ee_pose()
+
+    def move_to(self, X_WE, steps=None):
+        X0 = np.asarray(self.robot.ee_pose(), dtype=float)
+        X1 = np.asarray(X_WE, dtype=float)
+        axis, angle = quat_to_axis_angle(matrix_to_quat(X1[:3, :3] @ X0[:3, :3].T, project=True))
+        turn = quat_to_matrix(axis_angle_to_quat(axis, self.gain * angle))
+        position = X0[:3, 3] + self.gain * (X1[:3, 3] - X0[:3, 3])
+        X = pose_to_matrix(position, matrix_to_quat(turn @ X0[:3, :3], project=True))
+        self.robot.move_to(X, steps=steps)

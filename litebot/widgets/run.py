@@ -12,6 +12,9 @@ from typing import Callable
 
 from litebot.bot import Config
 
+#: Dots per inch the panel's error curve is drawn at: one figure pixel per screen pixel.
+FIGURE_DPI = 72
+
 
 def _summary(result) -> str:
     a = result.align
@@ -31,12 +34,14 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
     -------
     ipywidgets.VBox
         With ``.controls`` (dict of widgets), ``.state`` (dict: ``config``, ``result``,
-        ``figure_png``) and ``.rerun()``.
+        ``figure_png``, ``figure_inches``: the error curve's size, width and height in inches)
+        and ``.rerun()``. The error curve is :data:`litebot.viz.run.ERROR_CURVE_SIZE` inches at
+        :data:`FIGURE_DPI`, and its image widget is fixed at that many pixels.
     """
     import ipywidgets as w
 
     from litebot.viz import figure_png
-    from litebot.viz.run import error_curve_figure
+    from litebot.viz.run import ERROR_CURVE_SIZE, error_curve_figure
 
     a = config.align
     controls = {
@@ -56,8 +61,10 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
             c.continuous_update = False
     button = w.Button(description="run again", button_style="primary")
     summary = w.HTML()
-    image = w.Image(format="png")
-    state = {"config": config, "result": None, "figure_png": b""}
+    # shown at the pixels it is drawn with (4 x 2.6 inches at 72 dpi), never stretched to the page
+    width_px, height_px = (round(FIGURE_DPI * v) for v in ERROR_CURVE_SIZE)
+    image = w.Image(format="png", layout=w.Layout(width=f"{width_px}px", height=f"{height_px}px"))
+    state = {"config": config, "result": None, "figure_png": b"", "figure_inches": None}
 
     def current_config() -> Config:
         v = {k: c.value for k, c in controls.items()}
@@ -73,10 +80,9 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
         state.update(config=cfg, result=result)
         summary.value = _summary(result)
         if result.align is not None:
-            fig = error_curve_figure(result.align, cfg.align.threshold_mm)
-            state["figure_png"] = image.value = figure_png(fig, dpi=72)
-            import matplotlib.pyplot as plt
-            plt.close(fig)
+            fig = error_curve_figure(result.align, cfg.align.threshold_mm, ERROR_CURVE_SIZE)
+            state["figure_inches"] = tuple(fig.get_size_inches())
+            state["figure_png"] = image.value = figure_png(fig, dpi=FIGURE_DPI)
         return result
 
     pending = w.HTML()
