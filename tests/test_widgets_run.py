@@ -47,3 +47,14 @@ def test_error_curve_is_sized_to_the_panel():
     assert png.size == (round(width_in * FIGURE_DPI), round(height_in * FIGURE_DPI))  # 288 x 187 px
     image = panel.children[-1]
     assert image.layout.width == f"{png.size[0]}px" and image.layout.height == f"{png.size[1]}px"
+
+
+def test_step_limits_are_disabled_for_the_thesis_loop():
+    panel = run_panel(lambda config: SimpleNamespace(status="executed", message="", align=None),
+                      preset("default"))
+    limits = [panel.controls[k] for k in ("max_step_m", "max_step_deg")]
+    assert not any(c.disabled for c in limits)
+    panel.controls["loop"].value = "thesis"
+    assert all(c.disabled for c in limits)
+    panel.controls["loop"].value = "closed"
+    assert not any(c.disabled for c in limits)

@@ -30,6 +30,9 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
     """Controls for the alignment threshold, iteration cap, step clip, loop and transfer method,
     and a button that re-runs ``run(config)`` with them.
 
+    The step limits (``max_step_m``, ``max_step_deg``) are disabled while the loop is
+    ``"thesis"``, which moves by the whole keypoint solve and clips nothing.
+
     Returns
     -------
     ipywidgets.VBox
@@ -101,6 +104,13 @@ def run_panel(run: Callable[[Config], object], config: Config = Config()):
         changed()
         return result
 
+    def step_limits_live(_=None):
+        # the thesis's loop moves by the solve's whole t and R: no step limit applies to it
+        for name in ("max_step_m", "max_step_deg"):
+            controls[name].disabled = controls["loop"].value == "thesis"
+
+    step_limits_live()
+    controls["loop"].observe(step_limits_live, names="value")
     for c in controls.values():
         c.observe(changed, names="value")
     button.on_click(rerun_and_clear)
