@@ -16,7 +16,7 @@ MATHS = {"rotations", "camera", "kabsch", "icp", "metrics", "noise", "resources"
 PIPELINE = {"robot", "keypoints", "matching", "foreground", "lifting", "estimate", "align",
             "transfer", "retrieval", "vit", "stages", "bot"}
 DATA = {"demo", "scenes", "record"}
-EVALUATION = {"evaluate", "report"}
+EVALUATION = {"evaluate", "report", "sweep"}  # sweep: notebook 09's settings against outcomes
 SIM, FACES = {"sim"}, {"viz", "widgets", "cli"}
 
 
