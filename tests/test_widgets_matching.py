@@ -102,3 +102,28 @@ def test_filter_panel_segmentation_sources(mug):
     depth = state.matches.counts["segmentation"]
     # the simulator keeps table-to-table matches (one body); the depth foreground only the object's
     assert depth < sim <= state.matches.counts["gms"]
+
+
+def test_matching_panel_disables_the_controls_without_effect(mug):
+    from litebot.widgets import matching_panel
+
+    panel = matching_panel(mug.live, mug.demo)
+    c = panel.controls
+    assert not c["ratio_test"].value and c["ratio"].disabled  # the ratio acts only in the test
+    before = panel.state.matches.counts
+    c["ratio"].value = 0.5
+    assert panel.state.matches.counts == before
+    c["ratio_test"].value = True
+    assert not c["ratio"].disabled
+    c["gms"].value = False
+    assert all(c[k].disabled for k in ("threshold_factor", "with_rotation", "with_scale", "grid"))
+    c["gms"].value = True
+    assert not any(c[k].disabled for k in ("threshold_factor", "with_rotation", "with_scale", "grid"))
+
+
+def test_panel_figures_fit_a_notebook_column(mug):
+    from litebot.widgets import filter_panel, keypoint_panel, matching_panel
+
+    for panel in (keypoint_panel(mug.live.rgb), matching_panel(mug.live, mug.demo),
+                  filter_panel(mug.live, mug.demo)):
+        assert panel.state.figure.get_size_inches()[0] <= 6.0

@@ -20,6 +20,13 @@ from litebot.viz import figure_png
 from litebot.widgets._panel import wire
 
 
+#: Figure sizes in inches: a panel's figure sits beside (or under) its controls in a notebook
+#: column, so none is wider than about 6 inches (two 256 px images side by side at 72 dpi).
+KEYPOINT_PANEL_SIZE = (4.5, 4.5)
+PANEL_SIZE = (6.0, 3.3)
+FILTER_PANEL_SIZE = (6.0, 3.6)
+
+
 def _render(figure):
     return figure_png(figure, dpi=72)
 
@@ -136,7 +143,7 @@ def keypoint_panel(image, depth=None, K=None):
                                        description="foreground mask (from depth)"),
     }
     _style(controls)
-    figure, ax = _figure((5, 5))
+    figure, ax = _figure(KEYPOINT_PANEL_SIZE)
     image_widget = widgets.Image(format="png")
     readout = widgets.HTML()
     features_cache = _Cache()
@@ -237,7 +244,7 @@ def matching_panel(obs_live, obs_demo, foreground=False, detector=None):
         "grid": widgets.Checkbox(value=True, description="draw GMS grid"),
     }
     _style(controls)
-    figure, ax = _figure((9, 4.8))
+    figure, ax = _figure(PANEL_SIZE)
     image_widget = widgets.Image(format="png")
     readout = widgets.HTML()
     bf_cache = _Cache()
@@ -245,9 +252,9 @@ def matching_panel(obs_live, obs_demo, foreground=False, detector=None):
 
     def update(_change=None):
         c = {k: w.value for k, w in controls.items()}
-        controls["ratio"].disabled = not c["ratio_test"]
-        for name in ("threshold_factor", "with_rotation", "with_scale"):
-            controls[name].disabled = not c["gms"]
+        controls["ratio"].disabled = not c["ratio_test"]  # the ratio only acts in the ratio test
+        for name in ("threshold_factor", "with_rotation", "with_scale", "grid"):
+            controls[name].disabled = not c["gms"]  # GMS's own controls do nothing without it
         ratio = float(c["ratio"]) if c["ratio_test"] else None
         bf_key = (c["cross_check"], ratio)
         matches = bf_cache.get_or(bf_key, lambda: brute_force(f_live, f_demo, c["cross_check"], ratio))
@@ -357,7 +364,7 @@ def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params
                                         value="simulator", description="labels"),
     }
     _style(controls)
-    figure = _figure((10, 4.2))[0]
+    figure = _figure(FILTER_PANEL_SIZE)[0]
     grid = figure.add_gridspec(2, 2, width_ratios=[2, 1])
     for ax in list(figure.axes):
         figure.delaxes(ax)
