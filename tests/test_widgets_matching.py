@@ -127,3 +127,16 @@ def test_panel_figures_fit_a_notebook_column(mug):
     for panel in (keypoint_panel(mug.live.rgb), matching_panel(mug.live, mug.demo),
                   filter_panel(mug.live, mug.demo)):
         assert panel.state.figure.get_size_inches()[0] <= 6.0
+
+
+def test_pose_error_of_exact_and_of_wrong_matches(mug):
+    from litebot.sim.groundtruth import ground_truth
+    from litebot.viz.matching import pose_error
+
+    exact = ground_truth("mug", n=60, image_size=SIZE, pair=mug)
+    good = pose_error(exact.uv_live, exact.uv_demo, mug)
+    assert good.n >= 50 and good.translation_m < 0.003 and good.rotation_deg < 2.0
+    # the same pixels with the live ends shuffled are no motion at all
+    bad = pose_error(exact.uv_live[::-1], exact.uv_demo, mug)
+    assert bad.translation_m > 10 * good.translation_m
+    assert pose_error(exact.uv_live[:2], exact.uv_demo[:2], mug).rotation_deg == float("inf")

@@ -11,6 +11,8 @@ matches are right; it is for teaching figures only, never for the pipeline.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 #: Colour of the matches that survive every stage, and of each stage's removals.
@@ -267,3 +269,62 @@ def on_bodies(uv: np.ndarray, segmentation: np.ndarray, bodies) -> np.ndarray:
     cols = np.clip(np.floor(uv[:, 0]).astype(int), 0, w - 1)
     rows = np.clip(np.floor(uv[:, 1]).astype(int), 0, h - 1)
     return np.isin(segmentation[rows, cols], list(bodies))
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """How far the motion solved from some matches lies from the simulator's truth.
+
+    Attributes
+    ----------
+    n : int
+        Matches with valid depth at both ends, the ones Algorithm 1 used.
+    translation_m : float
+        Distance between where the estimate moves the object's demonstration origin and where the
+        object truly is in the live scene, metres; ``inf`` when fewer than 3 matches lift.
+    rotation_deg : float
+        Geodesic angle between the estimated and the true rotation, degrees; ``inf`` likewise.
+    """
+
+    n: int
+    translation_m: float
+    rotation_deg: float
+
+
+def pose_error(uv_live: np.ndarray, uv_demo: np.ndarray, pair, body: int = 0) -> PoseError:
+    """Ground truth: lift matches to 3-D with depth, solve Algorithm 1, compare with the truth.
+
+    Both ends are lifted into the world frame with their capture's depth and camera pose
+    (:func:`litebot.lifting.lift_matches`), the modified Kabsch-Umeyama (thesis 3.8, Algorithm 1,
+    no RANSAC) moves the demonstration points onto the live ones, and that motion is compared
+    with ``pair.motions[body]`` (``X_WO_live X_WO_demo^-1``). Simulator only, for teaching
+    figures: it is how a notebook turns a filter's threshold into a pose error.
+
+    Parameters
+    ----------
+    uv_live, uv_demo : ndarray of shape (N, 2)
+        Kept matches, pixels.
+    pair : litebot.sim.groundtruth.ScenePair
+    body : int
+        Which of the object's bodies gives the true motion (0 for single-body objects).
+
+    Returns
+    -------
+    PoseError
+    """
+    from litebot.kabsch import modified_kabsch_umeyama
+    from litebot.lifting import lift_matches
+    from litebot.metrics import rotation_error
+
+    lifted = lift_matches(uv_live, uv_demo, pair.live.depth, pair.demo.depth, pair.live.K,
+                          pair.demo.K, pair.live.X_WC, pair.demo.X_WC, far=pair.live.far)
+    if len(lifted) < 3:
+        return PoseError(len(lifted), float("inf"), float("inf"))
+    fit = modified_kabsch_umeyama(lifted.p_live_W, lifted.p_demo_W)
+    if not fit:
+        return PoseError(len(lifted), float("inf"), float("inf"))
+    X_est, X_true = fit.as_matrix(), pair.motions[body]
+    origin_demo = pair.X_WO_demo[body][:3, 3]
+    moved = X_est[:3, :3] @ origin_demo + X_est[:3, 3]
+    return PoseError(len(lifted), float(np.linalg.norm(moved - pair.X_WO_live[body][:3, 3])),
+                     rotation_error(X_est[:3, :3], X_true[:3, :3]))
