@@ -452,7 +452,10 @@ def outlier_filter(uv_live: np.ndarray, uv_demo: np.ndarray, threshold: float = 
     Each match is the image-space vector from its live keypoint ``(x, y)`` to its demonstration
     keypoint ``(x', y')``, as if the images were superimposed. The thesis examines each vector's
     "gradient relative to the mean"; we read that as its direction: the absolute angle between the
-    vector and the circular mean direction of all vectors. The steps:
+    vector and the circular mean direction of all vectors. (Its other words, "how much they differ
+    from the mean vector" and Figure 3.11's "distance from the mean vector", would rank
+    ``|v - mean(v)|`` in pixels instead; we take the direction because its argument for the finite
+    difference is about orientation under a rotation. Notebook 06 draws both.) The steps:
 
     1. angle of each vector, ``atan2(dv, du)``, and their circular mean;
     2. deviation of each angle from the mean, wrapped to ``[0, pi]``, sorted ascending;
@@ -472,9 +475,11 @@ def outlier_filter(uv_live: np.ndarray, uv_demo: np.ndarray, threshold: float = 
     uv_live, uv_demo : ndarray of shape (N, 2)
         The two ends of each match, pixels.
     threshold : float
-        Spike height, radians (thesis's 0.05).
+        Spike height, radians. 0.05 is litebot's choice: the thesis's text (3.7.2) names no value,
+        only "some hyperparameter threshold".
     max_share : float
-        Largest share of the matches a split may remove (thesis's 30%).
+        Largest share of the matches a split may remove. 30 % is litebot's choice, below the
+        thesis's "a majority or close to it" (3.7.2), which gives no number.
 
     Returns
     -------
