@@ -24,7 +24,7 @@ from litebot.widgets._panel import wire
 #: column, so none is wider than about 6 inches (two 256 px images side by side at 72 dpi).
 KEYPOINT_PANEL_SIZE = (4.5, 4.5)
 PANEL_SIZE = (6.0, 3.3)
-FILTER_PANEL_SIZE = (6.0, 3.6)
+FILTER_PANEL_SIZE = (6.0, 5.0)
 
 
 def _render(figure):
@@ -365,11 +365,12 @@ def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params
     }
     _style(controls)
     figure = _figure(FILTER_PANEL_SIZE)[0]
-    grid = figure.add_gridspec(2, 2, width_ratios=[2, 1])
+    # the matches across the top, the two curves side by side under them: a column's width
+    grid = figure.add_gridspec(2, 2, height_ratios=[1.5, 1])
     for ax in list(figure.axes):
         figure.delaxes(ax)
-    ax_matches = figure.add_subplot(grid[:, 0])
-    ax_curve, ax_diff = figure.add_subplot(grid[0, 1]), figure.add_subplot(grid[1, 1])
+    ax_matches = figure.add_subplot(grid[0, :])
+    ax_curve, ax_diff = figure.add_subplot(grid[1, 0]), figure.add_subplot(grid[1, 1])
     image_widget = widgets.Image(format="png")
     readout = widgets.HTML()
     seg_cache = _Cache(4)
