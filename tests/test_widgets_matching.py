@@ -102,3 +102,41 @@ def test_filter_panel_segmentation_sources(mug):
     depth = state.matches.counts["segmentation"]
     # the simulator keeps table-to-table matches (one body); the depth foreground only the object's
     assert depth < sim <= state.matches.counts["gms"]
+
+
+def test_matching_panel_disables_the_controls_without_effect(mug):
+    from litebot.widgets import matching_panel
+
+    panel = matching_panel(mug.live, mug.demo)
+    c = panel.controls
+    assert not c["ratio_test"].value and c["ratio"].disabled  # the ratio acts only in the test
+    before = panel.state.matches.counts
+    c["ratio"].value = 0.5
+    assert panel.state.matches.counts == before
+    c["ratio_test"].value = True
+    assert not c["ratio"].disabled
+    c["gms"].value = False
+    assert all(c[k].disabled for k in ("threshold_factor", "with_rotation", "with_scale", "grid"))
+    c["gms"].value = True
+    assert not any(c[k].disabled for k in ("threshold_factor", "with_rotation", "with_scale", "grid"))
+
+
+def test_panel_figures_fit_a_notebook_column(mug):
+    from litebot.widgets import filter_panel, keypoint_panel, matching_panel
+
+    for panel in (keypoint_panel(mug.live.rgb), matching_panel(mug.live, mug.demo),
+                  filter_panel(mug.live, mug.demo)):
+        assert panel.state.figure.get_size_inches()[0] <= 6.0
+
+
+def test_pose_error_of_exact_and_of_wrong_matches(mug):
+    from litebot.sim.groundtruth import ground_truth
+    from litebot.viz.matching import pose_error
+
+    exact = ground_truth("mug", n=60, image_size=SIZE, pair=mug)
+    good = pose_error(exact.uv_live, exact.uv_demo, mug)
+    assert good.n >= 50 and good.translation_m < 0.003 and good.rotation_deg < 2.0
+    # the same pixels with the live ends shuffled are no motion at all
+    bad = pose_error(exact.uv_live[::-1], exact.uv_demo, mug)
+    assert bad.translation_m > 10 * good.translation_m
+    assert pose_error(exact.uv_live[:2], exact.uv_demo[:2], mug).rotation_deg == float("inf")
