@@ -176,8 +176,9 @@ def _thesis() -> Config:
 
 
 #: Named presets. ``thesis``: the thesis's choices (1024 px TinyRenderer, ORB with 10,000 features
-#: and FAST threshold 0, brute force with cross-check, GMS with rotation, the outlier filter at
-#: 0.05 / 30 %, world-frame modified Kabsch, 0.2 m threshold, the paper's transfer, 200 waypoints;
+#: and FAST threshold 0, brute force with cross-check, GMS with rotation, the outlier filter
+#: (0.05 / 30 %, our values: the thesis gives none), world-frame modified Kabsch, 0.2 m threshold,
+#: the paper's transfer, 200 waypoints (our count: the thesis gives none);
 #: DINO retrieval when ``LITEBOT_VIT_WEIGHTS`` names a checkpoint, else a fixed demonstration as
 #: in its memory test, 4.3). ``default``: our best (512 px, EGL when available, the estimate's
 #: defaults with RANSAC and ICP, the closed loop, rigid transfer, classical retrieval).

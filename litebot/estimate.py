@@ -307,8 +307,8 @@ class EstimateConfig:
 
 #: The thesis's configuration (3.7, 4.2): ORB with 10,000 features and FAST's threshold at 0 on the
 #: whole image, brute force with cross-check, GMS with rotation (OpenCV's matchGMS, as the thesis
-#: ran it), the outlier filter (0.05, 30 %), Algorithm 1 on every lifted match; no RANSAC, no
-#: depth mask, no ICP.
+#: ran it), the outlier filter (at 0.05 rad and 30 %: our values, the thesis's text gives none),
+#: Algorithm 1 on every lifted match; no RANSAC, no depth mask, no ICP.
 THESIS = EstimateConfig(features=dict(THESIS_ORB), mask_keypoints=False, use_outlier_filter=True,
                         segmentation="none", ransac=False, use_icp=False, min_inliers=3,
                         min_inlier_share=0.0,
