@@ -1,9 +1,10 @@
-# litebot: `make demo` runs the main job, `make test` the whole suite; both set themselves up first.
+# litebot: `make demo` runs the main job, `make test` the whole suite, `make book` renders the notebooks
+# into out/book/; each sets itself up first.
 VENV ?= .venv
 PY := $(VENV)/bin/python
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup demo test test-browser lab bench clean
+.PHONY: setup demo test test-browser lab book bench clean
 
 setup:
 	@VENV=$(VENV) bash scripts/setup.sh
@@ -20,6 +21,11 @@ test-browser: setup
 
 lab: setup
 	$(VENV)/bin/jupyter lab notebooks/
+
+# Every notebook executed (in full while the full runs fit in 10 minutes, else LITEBOT_FAST=1) and
+# written as a static HTML site: out/book/index.html.
+book: setup
+	$(PY) scripts/book.py --out out/book notebooks
 
 bench: setup
 	$(PY) benchmarks/render.py
