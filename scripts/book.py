@@ -35,6 +35,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,7 +48,9 @@ FULL, FAST, GIVEN = "full", "fast", "given"
 MODE_LABEL = {FULL: "in full (LITEBOT_FAST=0)", FAST: "short (LITEBOT_FAST=1)"}
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"
 WIDGET_STATE = "application/vnd.jupyter.widget-state+json"
-IMAGE_TYPES = ("image/png", "image/jpeg", "image/svg+xml")
+IMAGE_TYPES = ("image/png", "image/jpeg", "image/svg+xml", "image/gif")
+# Pictures nbconvert's HTML template does not show (it falls back to their text repr).
+OTHER_PICTURES = ("image/gif", "image/webp")
 LIVE_NOTE = ("An interactive panel. Moving its controls needs a live kernel: open the notebook in "
              "JupyterLab (<code>make lab</code>) and run it.")
 
@@ -180,12 +183,35 @@ def execute(nb, cwd: Path, fast: bool, budget_s: Optional[float] = None):
         raise TimeoutError(f"still running after {budget_s:.0f} s")
 
     try:
-        asyncio.run(run())
+        _run(run)
     except CellExecutionError as exc:
         error = _first_error(nb) or f"{exc.ename}: {exc.evalue}"
     except DeadKernelError as exc:
         error = f"the kernel died ({exc}) after {_ran(nb)} code cells"
     return time.monotonic() - start, error
+
+
+def _run(coroutine_function):
+    """``asyncio.run`` it, in a thread of its own where this thread already runs an event loop
+    (Playwright's sync API does, in the browser test; so does a notebook)."""
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return asyncio.run(coroutine_function())
+    outcome = {}
+
+    def target():
+        try:
+            outcome["value"] = asyncio.run(coroutine_function())
+        except BaseException as exc:  # re-raised in the caller's thread
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=target, name="litebot-book-execute")
+    thread.start()
+    thread.join()
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome.get("value")
 
 
 def _first_error(nb) -> Optional[str]:
@@ -378,14 +404,27 @@ def draw_panels(nb) -> tuple:
     return panels, drawn
 
 
+def show_pictures(nb) -> None:
+    """Give each GIF (or WebP) output of ``nb`` an HTML ``<img>``, which nbconvert then shows."""
+    for cell in nb.cells:
+        for out in cell.get("outputs", []) if cell.cell_type == "code" else []:
+            data = out.get("data", {})
+            mime = next((m for m in OTHER_PICTURES if m in data), None)
+            if mime is not None and "text/html" not in data:
+                src = "".join(data[mime]).replace("\n", "")
+                data["text/html"] = f'<img alt="figure" src="data:{mime};base64,{src}">'
+
+
 def count_figures(nb) -> int:
-    """Images in ``nb``'s outputs, the ones inside drawn panels included."""
+    """Images that ``nb``'s outputs show on the page, the ones inside drawn panels included."""
     count = 0
     for cell in nb.cells:
         for out in cell.get("outputs", []) if cell.cell_type == "code" else []:
             data = out.get("data", {})
-            count += any(m in data for m in IMAGE_TYPES)
-            count += "".join(data.get("text/html", "")).count("<img")
+            if "text/html" in data:  # the page shows it before any picture of the same output
+                count += "".join(data["text/html"]).count("<img")
+            else:
+                count += any(m in data for m in IMAGE_TYPES)
     return count
 
 
@@ -556,6 +595,7 @@ def build(sources: Sequence[Path], out: Path, execute_notebooks: bool = True,
             if given != "none":
                 ch.note = "executed before the book was built"
         ch.panels, ch.panels_drawn = draw_panels(nb)
+        show_pictures(nb)
         ch.figures = count_figures(nb)
         chapters.append(ch)
         prev = Chapter(paths[i - 1].stem, titles[i - 1], FAST) if i else None

@@ -60,10 +60,10 @@ def _chapter(sleep_in_full=0.0):
         code("assert True"))
 
 
-def _png():
+def _picture(fmt="PNG"):
     from PIL import Image
     buf = io.BytesIO()
-    Image.new("RGB", (4, 4), (200, 30, 30)).save(buf, format="PNG")
+    Image.new("RGB", (4, 4), (200, 30, 30)).save(buf, format=fmt)
     return base64.b64encode(buf.getvalue()).decode()
 
 
@@ -159,7 +159,10 @@ def test_no_execute_converts_as_given(tmp_path):
     src = tmp_path / "executed"
     src.mkdir()
     shown = nbformat.v4.new_code_cell("plot()", execution_count=1, outputs=[
-        nbformat.v4.new_output("display_data", data={"image/png": _png(), "text/plain": "<Figure>"})])
+        nbformat.v4.new_output("display_data", data={"image/png": _picture(), "text/plain": "<Figure>"}),
+        # IPython.display.Image of a GIF (notebook 00's run): nbconvert alone shows its text repr.
+        nbformat.v4.new_output("display_data", data={"image/gif": _picture("GIF"),
+                                                      "text/plain": "<IPython.core.display.Image object>"})])
     panel = nbformat.v4.new_code_cell("panel()", execution_count=2, outputs=[
         nbformat.v4.new_output("display_data", data={
             book.WIDGET_VIEW: {"model_id": "abc", "version_major": 2, "version_minor": 0},
@@ -178,7 +181,9 @@ def test_no_execute_converts_as_given(tmp_path):
     assert re.findall(r'class="litebot-book-mode" data-mode="(\w+)"', index) == ["fast", "none", "fast"]
     assert "not executed" in index and "ZeroDivisionError" in index
     page = (out / "00_given.html").read_text()
-    assert len(_img_srcs(page)) == 1 and "short (LITEBOT_FAST=1)" in page
+    srcs = _img_srcs(page)
+    assert len(srcs) == 2 and srcs[1].startswith("data:image/gif;base64,") and "short (LITEBOT_FAST=1)" in page
+    assert "IPython.core.display.Image object" not in page
     # A panel whose widget state was not saved: the note alone, no broken drawing.
     assert "needs a live kernel" in page and "drawn as it was left" not in page
     assert "answer" in re.findall(r"<details[^>]*>(.*?)</details>", page, re.S)[0]

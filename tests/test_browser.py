@@ -17,7 +17,13 @@ test opens the notebook, runs "Run > Run All Cells" and checks that
 - in each output that holds sliders, moving a slider with the keyboard (as a user would) changes
   what the panel draws (its images, canvases or text; the sliders' own readouts do not count),
   and raises no error. The sliders are tried in order until one redraws; a slider that only sets
-  a parameter for later (a jog step, say) opts out with ``slider.add_class("litebot-setting")``.
+  a parameter for later (a jog step, say) opts out with ``slider.add_class("litebot-setting")``,
+  and a disabled slider (``disabled`` on it, as a panel sets where the slider has no effect in its
+  current state) is skipped; an output whose sliders are all disabled or settings is not checked.
+
+After the notebooks, :func:`test_book_in_browser` builds the book (``make book``'s
+``scripts/book.py``) from the notebooks as this test left them executed, without running them a
+third time, then opens its contents page and one chapter and checks that the figures are there.
 
 A screenshot of each notebook, taken after the checks or at the failure, is kept as
 ``tests/artifacts/browser_<notebook>.png``.
@@ -27,6 +33,7 @@ developing the test itself), ``LITEBOT_CHROMIUM`` at another browser binary, and
 ``LITEBOT_BROWSER_TIMEOUT`` bounds the run of one notebook's cells (seconds, default 300).
 """
 
+import importlib.util
 import json
 import os
 import re
@@ -376,17 +383,28 @@ def _nudge(page, handle):
     return False
 
 
+# ipywidgets sets ``disabled`` on a disabled slider's noUiSlider target (``.noUi-target``).
+_DISABLED_JS = "h => !!h.closest('.noUi-target[disabled], .widget-slider[disabled]')"
+
+
 def _check_sliders(page):
-    """In every output that holds sliders, one of them must change what the notebook draws."""
+    """In every output that holds sliders, one of the enabled ones must change what the notebook
+    draws; a disabled slider (one with no effect in the panel's current state) is skipped."""
     areas = page.locator(".jp-Notebook .jp-Cell-outputArea").filter(has=page.locator(".widget-slider"))
     for a in range(areas.count()):
-        handles = areas.nth(a).locator(
-            f".widget-slider:not(.{SETTING_CLASS}) .noUi-target:not([disabled]) .noUi-handle")
+        # Disabled sliders stay in the list and are skipped when their turn comes: a redraw may
+        # disable or enable one, and a filtered list would shift under the indices.
+        handles = areas.nth(a).locator(f".widget-slider:not(.{SETTING_CLASS}) .noUi-handle")
         cell = areas.nth(a).evaluate(
             "e => [...document.querySelectorAll('.jp-Notebook .jp-Cell')].indexOf(e.closest('.jp-Cell'))")
-        tried = []
-        for h in range(min(handles.count(), SLIDERS_TRIED)):
+        tried, moved = [], 0
+        for h in range(handles.count()):
+            if moved == SLIDERS_TRIED:
+                break
             handle = handles.nth(h)
+            if handle.evaluate(_DISABLED_JS):
+                continue  # no effect in the panel's current state
+            moved += 1
             handle.scroll_into_view_if_needed()
             label = handle.locator("xpath=ancestor::*[contains(@class,'widget-slider')][1]//label")
             name = (label.first.inner_text() if label.count() else "") or f"#{h}"
@@ -450,5 +468,80 @@ def test_notebook_in_browser(notebook, browser, lab):
     finally:
         try:
             _screenshot(page, notebook.name)
+        finally:
+            context.close()
+
+
+# --- the book ------------------------------------------------------------------------------------
+
+BOOK_PY = REPO / "scripts" / "book.py"
+
+# Every image of the page: how many there are, carry image data, and decoded to a picture.
+_FIGURES_JS = """() => {
+  const imgs = [...document.querySelectorAll('img')];
+  return {all: imgs.length,
+          data: imgs.filter(i => i.src.startsWith('data:image/') && i.src.length > 100).length,
+          decoded: imgs.filter(i => i.complete && i.naturalWidth > 0).length};
+}"""
+
+# Each <details> block: open or not, and whether any of its content (the solution) is visible.
+# A closed block's content keeps its layout boxes in Chromium; checkVisibility() sees it hidden.
+_DETAILS_JS = """() => [...document.querySelectorAll('details')].map(d => ({
+  open: d.open, shown: [...d.children].filter(e => e.tagName !== 'SUMMARY')
+                                      .some(e => e.checkVisibility())}))"""
+
+
+def _book_module():
+    spec = importlib.util.spec_from_file_location("litebot_book", BOOK_PY)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(spec.name, module)  # its dataclass looks itself up there
+    spec.loader.exec_module(module)
+    return sys.modules[spec.name]
+
+
+def _was_run(path):
+    return any(c.cell_type == "code" and c.get("execution_count")
+               for c in nbformat.read(path, as_version=4).cells)
+
+
+def test_book_in_browser(browser, lab, tmp_path):
+    """The book built from the notebooks that Lab ran above (not a third execution): its contents
+    page links every chapter and says how each ran, and a chapter shows its figures, decoded."""
+    book = _book_module()
+    served = lab[2]
+    notebooks = sorted(served.glob("*.ipynb"))
+    out = tmp_path / "book"
+    if any(map(_was_run, notebooks)):
+        chapters = book.build([served], out, execute_notebooks=False, executed_as=book.FAST)
+    else:  # this test alone (-k): nothing ran in Lab, so the builder executes one chapter, short
+        notebooks = notebooks[:1]
+        chapters = book.build(notebooks, out, budget_s=0)
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    context.set_default_timeout(STEP_TIMEOUT_MS)
+    # The pages name MathJax and require.js on a CDN; the figures must not need the network.
+    context.route(re.compile(r"^https?://"), lambda route: route.abort())
+    page = context.new_page()
+    chapter = next((c for c in chapters if c.figures), None)
+    try:
+        page.goto((out / "index.html").as_uri(), wait_until="load")
+        links = page.eval_on_selector_all("table a", "as => as.map(a => a.getAttribute('href'))")
+        assert links == [f"{p.stem}.html" for p in notebooks], "the contents page links every chapter"
+        modes = page.eval_on_selector_all("td.litebot-book-mode", "tds => tds.map(t => t.dataset.mode)")
+        assert modes == [c.mode for c in chapters] and set(modes) <= {"full", "fast", "none"}
+        assert chapter is not None, f"no chapter of the book has a figure: {[c.mode_text() for c in chapters]}"
+        page.locator(f"table a[href='{chapter.page}']").click()
+        page.wait_for_load_state("load")
+        assert page.url.endswith(chapter.page)
+        figures = page.evaluate(_FIGURES_JS)
+        assert figures["all"] > 0 and figures["data"] == figures["all"] == figures["decoded"], (
+            f"{chapter.page}: {figures} (images: all, with data, decoded)")
+        assert figures["data"] >= chapter.figures
+        assert page.locator(".litebot-book-mode").first.get_attribute("data-mode") == chapter.mode
+        folded = page.evaluate(_DETAILS_JS)
+        assert not any(d["open"] or d["shown"] for d in folded), f"a solution shows unfolded: {folded}"
+    finally:
+        try:
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / "browser_book.png"))
         finally:
             context.close()
