@@ -307,8 +307,10 @@ def _option(state: dict, index_key: str = "index"):
     return state.get("value")
 
 
-def _output_html(out: dict) -> str:
+def _output_html(out: dict, models: dict, seen: set) -> str:
     data = out.get("data", {})
+    if WIDGET_VIEW in data:  # a widget displayed inside an Output widget
+        return _draw(data[WIDGET_VIEW].get("model_id", ""), models, seen)
     for mime in ("image/png", "image/jpeg"):
         if mime in data:
             src = "".join(data[mime]).replace("\n", "")
@@ -348,7 +350,7 @@ def _draw(model_id: str, models: dict, seen: set) -> str:
     if name == "LabelModel":
         return f'<div class="litebot-readout">{html.escape(str(state.get("value", "")))}</div>'
     if name == "OutputModel":
-        return "".join(_output_html(out) for out in state.get("outputs", []))
+        return "".join(_output_html(out, models, seen) for out in state.get("outputs", []))
     if name == "ButtonModel":
         return f"<button disabled>{desc}</button>"
     if "value" in state or "index" in state:
@@ -578,6 +580,9 @@ def build(sources: Sequence[Path], out: Path, execute_notebooks: bool = True,
         raise FileNotFoundError(f"no notebooks in {', '.join(map(str, sources))}")
     out.mkdir(parents=True, exist_ok=True)
     records = _records(out)
+    for old in records.values():  # pages of the last build that this one may not write again
+        if old.name not in {p.stem for p in paths}:
+            (out / old.page).unlink(missing_ok=True)
     start, full_spent = time.monotonic(), 0.0
     # Titles first, for the pages' previous / next links; each page is written once executed.
     titles = [title_of(nbformat.read(path, as_version=4), path.stem) for path in paths]

@@ -187,3 +187,16 @@ def test_no_execute_converts_as_given(tmp_path):
     # A panel whose widget state was not saved: the note alone, no broken drawing.
     assert "needs a live kernel" in page and "drawn as it was left" not in page
     assert "answer" in re.findall(r"<details[^>]*>(.*?)</details>", page, re.S)[0]
+
+
+def test_a_rebuild_drops_only_its_own_old_pages(tmp_path):
+    src, out = tmp_path / "nb", tmp_path / "book"
+    src.mkdir()
+    md = nbformat.v4.new_markdown_cell
+    for name in ("00_kept", "01_gone"):
+        nbformat.write(_notebook(md(f"# {name}")), src / f"{name}.ipynb")
+    book.build([src], out, execute_notebooks=False, log=lambda *_: None)
+    (out / "notes.html").write_text("not the book's")
+    (src / "01_gone.ipynb").unlink()
+    book.build([src], out, execute_notebooks=False, log=lambda *_: None)
+    assert sorted(p.name for p in out.glob("*.html")) == ["00_kept.html", "index.html", "notes.html"]
