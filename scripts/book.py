@@ -261,10 +261,13 @@ def run_chapter(nb, path: Path, left_s: float, record: Optional[Chapter] = None,
     else:
         full = nbformat.from_dict(json.loads(json.dumps(nb)))
         log(f"book: {path.name}: full run (LITEBOT_FAST=0), at most {left_s:.0f} s")
+        started = time.monotonic()
         try:
             seconds, error = execute(full, path.parent, fast=False, budget_s=left_s)
         except TimeoutError:
-            chapter.full_seconds, chapter.full_over_s, chapter.full_spent_s = None, left_s, left_s
+            # Stopping the kernel takes a little past the budget; the next chapters pay for it.
+            chapter.full_seconds, chapter.full_over_s = None, left_s
+            chapter.full_spent_s = time.monotonic() - started
             chapter.note = (f"its full run was stopped after {left_s:.0f} s, the time left of the "
                             f"{budget_s:.0f} s budget for full runs")
         else:

@@ -26,7 +26,9 @@ After the notebooks, :func:`test_book_in_browser` builds the book (``make book``
 third time, then opens its contents page and one chapter and checks that the figures are there.
 
 A screenshot of each notebook, taken after the checks or at the failure, is kept as
-``tests/artifacts/browser_<notebook>.png``.
+``tests/artifacts/browser_<notebook>.png``, and one of the book's chapter as ``browser_book.png``.
+Run the book's test alone with ``-k test_book_in_browser`` (``-k book`` matches "notebook" too):
+with no notebook run in Lab, it executes the first one, short, through the builder.
 
 Environment: ``LITEBOT_BROWSER_NOTEBOOKS`` points the test at another folder of notebooks (for
 developing the test itself), ``LITEBOT_CHROMIUM`` at another browser binary, and
