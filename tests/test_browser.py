@@ -399,30 +399,28 @@ def _check_sliders(page):
         handles = areas.nth(a).locator(f".widget-slider:not(.{SETTING_CLASS}) .noUi-handle")
         cell = areas.nth(a).evaluate(
             "e => [...document.querySelectorAll('.jp-Notebook .jp-Cell')].indexOf(e.closest('.jp-Cell'))")
-        tried, moved = [], 0
+        tried, redrew = [], False
         for h in range(handles.count()):
-            if moved == SLIDERS_TRIED:
+            if redrew or len(tried) == SLIDERS_TRIED:
                 break
             handle = handles.nth(h)
             if handle.evaluate(_DISABLED_JS):
                 continue  # no effect in the panel's current state
-            moved += 1
             handle.scroll_into_view_if_needed()
             label = handle.locator("xpath=ancestor::*[contains(@class,'widget-slider')][1]//label")
             name = (label.first.inner_text() if label.count() else "") or f"#{h}"
             before = page.evaluate(_DRAWING_JS)
             if not _nudge(page, handle):
                 tried.append(f"{name!r} did not move")
-                continue
-            if _wait_redraw(page, before):
+            elif _wait_redraw(page, before):
                 _wait_quiet(page)
-                break
-            tried.append(f"{name!r} moved but the drawing stayed the same")
-        else:
-            if tried:
-                pytest.fail(f"moving the sliders in the output of cell {cell} changed nothing: "
-                            + "; ".join(tried) + " (a slider that sets a parameter without redrawing "
-                            f"can say so: slider.add_class({SETTING_CLASS!r}))")
+                redrew = True
+            else:
+                tried.append(f"{name!r} moved but the drawing stayed the same")
+        if tried and not redrew:
+            pytest.fail(f"moving the sliders in the output of cell {cell} changed nothing: "
+                        + "; ".join(tried) + " (a slider that sets a parameter without redrawing "
+                        f"can say so: slider.add_class({SETTING_CLASS!r}))")
         state = _state(page)
         if _tracebacks(state):
             pytest.fail("moving a slider raised an error:\n" + _tracebacks(state)[0][-2000:])
