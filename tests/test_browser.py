@@ -14,12 +14,12 @@ test opens the notebook, runs "Run > Run All Cells" and checks that
 - every non-empty code cell ran, and no cell shows an error: neither an ``error`` output in the
   saved notebook nor a traceback rendered anywhere on the page (widget callbacks included),
 - every widget the kernel displayed is rendered as an ipywidgets view, not as its text repr,
-- in each output that holds sliders, moving a slider with the keyboard (as a user would) changes
-  what the panel draws (its images, canvases or text; the sliders' own readouts do not count),
-  and raises no error. The sliders are tried in order until one redraws; a slider that only sets
-  a parameter for later (a jog step, say) opts out with ``slider.add_class("litebot-setting")``,
-  and a disabled slider (``disabled`` on it, as a panel sets where the slider has no effect in its
-  current state) is skipped; an output whose sliders are all disabled or settings is not checked.
+- in each output that holds sliders, moving each live slider with the keyboard (as a user would)
+  changes what the panel draws (its images, canvases or text; the sliders' own readouts do not
+  count), and raises no error. A slider that only sets a parameter for later (a jog step, say)
+  opts out with ``slider.add_class("litebot-setting")``, and a disabled slider (``disabled`` on
+  it, as a panel sets where the slider has no effect in its current state) is skipped: every
+  other slider must redraw its panel.
 
 After the notebooks, :func:`test_book_in_browser` builds the book (``make book``'s
 ``scripts/book.py``) from the notebooks as this test left them executed, without running them a
@@ -69,7 +69,6 @@ STEP_TIMEOUT_MS = 30_000  # any single click, load or selector wait
 KERNEL_TIMEOUT = 90.0  # seconds from opening a notebook to its kernel being connected and idle
 SLIDER_TIMEOUT = 60.0  # seconds at most for a panel to redraw after a slider moved
 SLIDER_QUIET = 3.0  # seconds of an idle kernel after which a panel that did not redraw never will
-SLIDERS_TRIED = 4  # per output holding sliders; the first that changes the drawing suffices
 SETTING_CLASS = "litebot-setting"  # a slider with this class sets a value and need not redraw
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
@@ -390,8 +389,8 @@ _DISABLED_JS = "h => !!h.closest('.noUi-target[disabled], .widget-slider[disable
 
 
 def _check_sliders(page):
-    """In every output that holds sliders, one of the enabled ones must change what the notebook
-    draws; a disabled slider (one with no effect in the panel's current state) is skipped."""
+    """In every output that holds sliders, each enabled one must change what the notebook draws;
+    a disabled slider (one with no effect in the panel's current state) is skipped."""
     areas = page.locator(".jp-Notebook .jp-Cell-outputArea").filter(has=page.locator(".widget-slider"))
     for a in range(areas.count()):
         # Disabled sliders stay in the list and are skipped when their turn comes: a redraw may
@@ -399,10 +398,8 @@ def _check_sliders(page):
         handles = areas.nth(a).locator(f".widget-slider:not(.{SETTING_CLASS}) .noUi-handle")
         cell = areas.nth(a).evaluate(
             "e => [...document.querySelectorAll('.jp-Notebook .jp-Cell')].indexOf(e.closest('.jp-Cell'))")
-        tried, redrew = [], False
+        failed = []
         for h in range(handles.count()):
-            if redrew or len(tried) == SLIDERS_TRIED:
-                break
             handle = handles.nth(h)
             if handle.evaluate(_DISABLED_JS):
                 continue  # no effect in the panel's current state
@@ -411,16 +408,16 @@ def _check_sliders(page):
             name = (label.first.inner_text() if label.count() else "") or f"#{h}"
             before = page.evaluate(_DRAWING_JS)
             if not _nudge(page, handle):
-                tried.append(f"{name!r} did not move")
+                failed.append(f"{name!r} did not move")
             elif _wait_redraw(page, before):
                 _wait_quiet(page)
-                redrew = True
             else:
-                tried.append(f"{name!r} moved but the drawing stayed the same")
-        if tried and not redrew:
+                failed.append(f"{name!r} moved but the drawing stayed the same")
+        if failed:
             pytest.fail(f"moving the sliders in the output of cell {cell} changed nothing: "
-                        + "; ".join(tried) + " (a slider that sets a parameter without redrawing "
-                        f"can say so: slider.add_class({SETTING_CLASS!r}))")
+                        + "; ".join(failed) + " (a slider that sets a parameter without redrawing "
+                        f"can say so: slider.add_class({SETTING_CLASS!r}); one with no effect in "
+                        "the panel's state is disabled)")
         state = _state(page)
         if _tracebacks(state):
             pytest.fail("moving a slider raised an error:\n" + _tracebacks(state)[0][-2000:])
