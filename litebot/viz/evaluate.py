@@ -1,10 +1,21 @@
-"""Figures of an evaluation sweep (thesis 4.2): Figure 4.6's success chart and robustness curves."""
+"""Figures of an evaluation sweep (thesis 4.2): Figure 4.6's success chart, robustness curves, and
+one trial of a finished sweep re-run to draw what its record only counts (the results explorer of
+notebook 10).
+
+A sweep's records (``results.json``) keep numbers only: success, cause, errors, match counts,
+iterations. The captures, the matches and the error curve behind them would make every record
+megabytes, so :func:`replay_trial` runs the picked trial again, with the run's configuration, the
+sweep's perturbation and table (``sweep.json``), through the same :func:`litebot.evaluate.trial_record`
+the sweep ran, and keeps the :class:`litebot.bot.RunResult`. Trials are seeded, so the re-run
+reproduces the record; :attr:`TrialReplay.agrees` says whether it did.
+"""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Dict, Sequence
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -116,3 +127,214 @@ def write_success_png(results: dict, out) -> Path:
         plt.close(fig)
     os.replace(tmp, out / "success.png")
     return out / "success.png"
+
+
+# -- one trial of a finished sweep, re-run ---------------------------------------------------
+
+#: The record's fields a re-run must reproduce for :attr:`TrialReplay.agrees`.
+REPLAY_FIELDS = ("success", "cause", "chosen_demo", "status", "iterations", "matches")
+
+
+@dataclass(frozen=True)
+class TrialReplay:
+    """One trial of a sweep run again.
+
+    Attributes
+    ----------
+    run : str
+        The run's key in ``sweep.json`` (``"default"``, ``"thesis/orb+gms"``).
+    stored : dict
+        The trial's record in ``results.json``.
+    record : dict
+        The re-run's record (:func:`litebot.evaluate.trial_record`'s ``"trial"``).
+    result : litebot.bot.RunResult or None
+        What LiteBot did: its alignment's iterations (captures, matches, errors). None when it
+        crashed or the object fell off the table before the run.
+    context : litebot.robot.Observation or None
+        The context image of the demonstration it followed.
+    """
+
+    run: str
+    stored: dict
+    record: dict
+    result: object
+    context: object
+
+    @property
+    def agrees(self) -> bool:
+        """Whether the re-run reproduced the stored record's :data:`REPLAY_FIELDS`."""
+        return all(self.stored.get(k) == self.record.get(k) for k in REPLAY_FIELDS)
+
+    def differences(self) -> dict:
+        """``{field: (stored, re-run)}`` of the :data:`REPLAY_FIELDS` that differ."""
+        return {k: (self.stored.get(k), self.record.get(k)) for k in REPLAY_FIELDS
+                if self.stored.get(k) != self.record.get(k)}
+
+
+def sweep_runs(out) -> list:
+    """``[(run key, run), ...]`` of the sweep in folder ``out``: each run of its ``results.json``
+    with the key ``sweep.json`` gives it (``"default"``, ``"default/orb+gms"``)."""
+    import json
+
+    from ..evaluate import load_results
+
+    out = Path(out)
+    keys = json.loads((out / "sweep.json").read_text())["runs"]
+    return list(zip(keys, load_results(out)["runs"]))
+
+
+def trial_choices(out) -> list:
+    """``[(label, (run key, trial id)), ...]`` of every trial of the sweep in folder ``out``, for a
+    dropdown; the label says the run, the trial and its outcome (``ok`` or its cause)."""
+    return [(f"{key} | {t['id']} | {'ok' if t['success'] else t.get('cause') or 'excluded'}",
+             (key, t["id"])) for key, run in sweep_runs(out) for t in run["trials"]]
+
+
+def stored_record(out, run: str, trial_id: str) -> dict:
+    """The record of ``trial_id`` in the run ``run`` of the sweep in folder ``out``.
+
+    Raises
+    ------
+    KeyError
+        Naming the (run, trial) pairs the sweep holds.
+    """
+    for key, r in sweep_runs(out):
+        for t in r["trials"] if key == run else ():
+            if t["id"] == trial_id:
+                return t
+    raise KeyError(f"no trial {trial_id!r} in run {run!r}; choose one of "
+                   f"{[c[1] for c in trial_choices(out)]}")
+
+
+class _Keeper:
+    """A bot factory that builds :class:`litebot.bot.LiteBot` and keeps the result of its run."""
+
+    def __init__(self):
+        self.result = None
+
+    def __call__(self, corpus, config):
+        from ..bot import LiteBot
+
+        keeper, bot = self, LiteBot(corpus, config)
+
+        class _Kept:
+            def run(self, robot, **kw):
+                keeper.result = bot.run(robot, **kw)
+                return keeper.result
+
+        return _Kept()
+
+
+def replay_trial(out, run: str, trial_id: str, demos=None, demo_poses=None,
+                 simulator: str = "inline") -> TrialReplay:
+    """Run one trial of the sweep in folder ``out`` again and keep what LiteBot did.
+
+    Parameters
+    ----------
+    out : str or Path
+        A folder written by :func:`litebot.evaluate.run_sweep` (``litebot eval --out``): its
+        ``sweep.json`` names the suite file, the runs' overrides, the perturbation and table.
+    run : str
+        The run's key (``"default"``, or ``"default/orb+gms"`` in a sweep of methods).
+    trial_id : str
+    demos : str or Path, optional
+        The corpus the sweep ran on (``results.json`` does not name it); ``data/demos`` when None.
+    demo_poses : dict, optional
+        :func:`litebot.evaluate.demo_object_poses`, when already computed (some seconds).
+    simulator : {"inline", "process"}
+        Where the world is built; the sweep's process placement changes no figure but memory.
+
+    Returns
+    -------
+    TrialReplay
+    """
+    import json
+
+    from ..evaluate import RunSpec, TrialSettings, demo_object_poses, trial_record
+    from ..scenes import load_suite
+    from ..sim.perturb import Perturbation
+    from ..tutorial import data_dir
+
+    out = Path(out)
+    header = json.loads((out / "sweep.json").read_text())
+    stored = stored_record(out, run, trial_id)
+    preset, _, method = run.partition("/")
+    spec = RunSpec(preset, method or None, header["overrides"][header["runs"].index(run)])
+    p = header["perturbation"]
+    perturbation = Perturbation(p["rgb_noise"], p["depth_noise_m"],
+                                None if p["light_direction"] is None else tuple(p["light_direction"]),
+                                p["mount_jitter_mm"], p["mount_jitter_deg"], p["seed"])
+    demos = str(data_dir("demos") if demos is None else Path(demos).resolve())
+    keeper = _Keeper()
+    settings = TrialSettings(demos, demo_poses if demo_poses is not None else demo_object_poses(),
+                             perturbation, keeper, simulator, header.get("table", "wood"))
+    record = trial_record(load_suite(header["suite_file"])[trial_id], spec, settings)["trial"]
+    context = None
+    if keeper.result is not None and keeper.result.demo:
+        from ..demo import load_corpus
+        context = load_corpus(demos)[keeper.result.demo].context
+    return TrialReplay(run, stored, record, keeper.result, context)
+
+
+def replay_markdown(replay: TrialReplay) -> str:
+    """The trial's record as a few lines of HTML-free markdown: outcome, cause, errors, counts,
+    and whether the re-run agreed with it."""
+    s = replay.stored
+    from ..evaluate import format_value
+    lines = [f"**{replay.run} | {s['id']}**: {'success' if s['success'] else 'failed'}"
+             + ("" if s["success"] else f", cause **{s.get('cause')}**"),
+             f"d = {format_value(s.get('translation_error_m'), '.4f', ' m')}, "
+             f"theta = {format_value(s.get('rotation_error_sym_deg'), '.1f', ' deg')} (symmetry-aware), "
+             f"n = {s.get('matches')}, iterations {s.get('iterations')}, demonstration {s.get('chosen_demo')!r}"]
+    if s.get("failure"):
+        lines.append(f"failure: {s['failure']}")
+    if replay.record is not replay.stored:
+        lines.append("re-run: " + ("reproduces the record" if replay.agrees
+                                    else f"differs from the record: {replay.differences()}"))
+    return "  \n".join(lines)
+
+
+def replay_figure(replay: TrialReplay, figsize=(6.0, 5.0)) -> Figure:
+    """What the record only counts: the first live capture beside the followed demonstration's
+    context with its matches after every filter (Table 4.2's ``n``), the last capture, and the
+    alignment's error per iteration against its threshold.
+
+    Parameters
+    ----------
+    replay : TrialReplay
+    figsize : (float, float)
+        Inches; sized for a notebook panel.
+    """
+    from .matching import draw_match_stages, side_by_side
+    from .run import draw_error_curve
+
+    fig = Figure(figsize=figsize)
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.0))
+    top, last, curve = fig.add_subplot(grid[0, :]), fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
+    result = replay.result
+    align = None if result is None else result.align
+    if align is None or not align.iterations:
+        for ax in (top, last, curve):
+            ax.axis("off")
+        top.set_title(f"nothing aligned: {replay.record.get('failure') or replay.record.get('status')}",
+                      fontsize=8)
+        return fig
+    first = align.iterations[0]
+    if first.estimate.matches is not None and len(first.estimate.matches.query) and replay.context is not None:
+        draw_match_stages(top, first.live.rgb, replay.context.rgb, first.estimate.matches, legend=False)
+        top.set_title(f"first capture | {result.demo}: " + top.get_title(), fontsize=7)
+    else:
+        top.imshow(side_by_side(first.live.rgb, replay.context.rgb)[0] if replay.context is not None
+                   else first.live.rgb)
+        top.set_title("first capture: no matches", fontsize=8)
+        top.axis("off")
+    last.imshow(align.iterations[-1].live.rgb)
+    last.set_title(f"capture {len(align.iterations) - 1} ({align.reason[:40]})", fontsize=7)
+    last.axis("off")
+    draw_error_curve(curve, align, result.config.align.threshold_mm)
+    curve.title.set_fontsize(8)
+    curve.xaxis.label.set_fontsize(7)
+    curve.yaxis.label.set_fontsize(7)
+    curve.tick_params(labelsize=7)
+    fig.tight_layout()
+    return fig

@@ -101,3 +101,63 @@ def blobs_figure(obs, blobs, ranking=None, ax=None):
         ax.set_title(f"{ranking.best} ({ranking.best_score:.2f})", fontsize=9)
     ax.axis("off")
     return ax.figure
+
+
+def score_parts(ranking, names, rerank_weight: float):
+    """Each demonstration's classical score split into what the shortlist and the ORB + GMS
+    re-rank gave it (:func:`litebot.retrieval.retrieve`, stages 3 and 4).
+
+    Parameters
+    ----------
+    ranking : litebot.retrieval.Ranking
+        A ``method="classical"`` ranking; its ``detail`` holds the shortlist scores (corpus
+        order) and the GMS match counts of the re-ranked demonstrations.
+    names : sequence of str
+        The corpus's demonstration names, in the corpus's order (that of
+        ``ranking.detail["shortlist"]``).
+    rerank_weight : float
+        The ``RetrievalOptions.rerank_weight`` the ranking was made with (``beta``).
+
+    Returns
+    -------
+    shortlist : ndarray of shape (N,)
+        ``(1 - beta) * shortlist`` when the re-rank ran, the shortlist score otherwise.
+    rerank : ndarray of shape (N,)
+        ``beta * n / (n + GMS_HALF)`` for the re-ranked demonstrations, 0 for the rest.
+    matches : ndarray of shape (N,), int
+        The GMS-consistent ORB matches ``n``; -1 where the demonstration was not re-ranked.
+
+    ``shortlist + rerank`` is ``ranking.score_of(name)``, name by name.
+    """
+    from litebot.retrieval import GMS_HALF
+
+    short = np.asarray(ranking.detail["shortlist"], float)
+    gms = ranking.detail.get("gms") or {}
+    matches = np.array([gms.get(i, -1) for i in range(len(names))], int)
+    if not gms:  # no re-rank ran (switched off, or nothing in view)
+        return short, np.zeros_like(short), matches
+    n = matches.clip(min=0)
+    rerank = np.where(matches >= 0, rerank_weight * n / (n + GMS_HALF), 0.0)
+    return (1.0 - rerank_weight) * short, rerank, matches
+
+
+def draw_scores(ax, ranking, names, rerank_weight: float, truth=None):
+    """Horizontal stacked bars of each demonstration's score (:func:`score_parts`): the
+    shortlist's share, the re-rank's beside it with its match count, the best boxed (green
+    when it is ``truth``, red otherwise)."""
+    short, rerank, matches = score_parts(ranking, names, rerank_weight)
+    y = np.arange(len(names))[::-1]
+    ax.barh(y, short, color="tab:blue", label="shortlist (colour, shape, place)")
+    ax.barh(y, rerank, left=short, color="tab:orange", label="re-rank (ORB + GMS)")
+    best = names.index(ranking.best)
+    total = short + rerank
+    ax.barh(y[best], total[best], fill=False, lw=2,
+            ec="tab:green" if truth in (None, ranking.best) else "tab:red")
+    for yi, t, m in zip(y, total, matches):
+        ax.text(t + 0.01, yi, f"{t:.2f}" + (f"  n={m}" if m >= 0 else ""), va="center", fontsize=7)
+    ax.set_yticks(y, names, fontsize=8)
+    ax.set_xlim(0, max(1.0, 1.15 * total.max()))
+    ax.set_xlabel("score", fontsize=8)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.legend(fontsize=6, loc="lower right")
+    return ax

@@ -19,6 +19,8 @@ _PANELS = {
     "noise_panel": "vision",
     "run_panel": "run",
     "stage_panel": "stages",
+    "retrieval_panel": "retrieval",
+    "results_panel": "results",
 }
 
 __all__ = sorted(_PANELS)
