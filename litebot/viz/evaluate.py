@@ -13,9 +13,9 @@ reproduces the record; :attr:`TrialReplay.agrees` says whether it did.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from dataclasses import dataclass
-from typing import Dict, Optional, Sequence
+from pathlib import Path
+from typing import Dict, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -268,7 +268,7 @@ def replay_trial(out, run: str, trial_id: str, demos=None, demo_poses=None,
     keeper = _Keeper()
     settings = TrialSettings(demos, demo_poses if demo_poses is not None else demo_object_poses(),
                              perturbation, keeper, simulator, header.get("table", "wood"))
-    record = trial_record(load_suite(header["suite_file"])[trial_id], spec, settings)["trial"]
+    record = trial_record(load_suite(_suite_file(header["suite_file"]))[trial_id], spec, settings)["trial"]
     context = None
     if keeper.result is not None and keeper.result.demo:
         from ..demo import load_corpus
@@ -276,11 +276,23 @@ def replay_trial(out, run: str, trial_id: str, demos=None, demo_poses=None,
     return TrialReplay(run, stored, record, keeper.result, context)
 
 
+def _suite_file(name: str) -> Path:
+    """The suite file ``sweep.json`` names: as written, or (a relative path written by ``litebot
+    eval`` run from the repository's root) relative to the repository."""
+    from ..tutorial import data_dir
+
+    path = Path(name)
+    if not path.exists() and not path.is_absolute() and (data_dir().parent / path).exists():
+        return data_dir().parent / path
+    return path
+
+
 def replay_markdown(replay: TrialReplay) -> str:
-    """The trial's record as a few lines of HTML-free markdown: outcome, cause, errors, counts,
-    and whether the re-run agreed with it."""
-    s = replay.stored
+    """The trial's record in a few lines of markdown: outcome, cause, errors, counts, and
+    whether the re-run agreed with it."""
     from ..evaluate import format_value
+
+    s = replay.stored
     lines = [f"**{replay.run} | {s['id']}**: {'success' if s['success'] else 'failed'}"
              + ("" if s["success"] else f", cause **{s.get('cause')}**"),
              f"d = {format_value(s.get('translation_error_m'), '.4f', ' m')}, "
