@@ -10,8 +10,8 @@ two functions that share the capture and estimate (:func:`_measure`), the checke
     Kabsch-Umeyama with the live points as P and the demonstration points as Q (the end of 3.8:
     the swapped order returns the end-effector move ``t, R`` directly), moves the end effector by
     ``t`` and turns it in place by ``R``, then computes the mean keypoint error and stops once it
-    is below the threshold (0.2 m in the thesis; line 10's "until error > threshold" is read as
-    the loop's stopping test). Consequence, kept on purpose: both ends of each match are
+    is below the threshold (0.2 m: our value, the thesis's text names only "the threshold
+    tolerance"; line 10's "until error > threshold" is read as the loop's stopping test). Consequence, kept on purpose: both ends of each match are
     world points of a static object, so the world-frame error is the object's displacement
     between the scenes whatever the arm does. It is below 0.2 m for every test of Table 4.1, so
     the loop ends after one pass: one-shot pose estimation, not servoing. (Were it above, each
@@ -79,7 +79,8 @@ class AlignConfig:
     loop : {"closed", "thesis"}
     threshold_mm : float
         Stop when the mean keypoint error is below this, millimetres: the closed loop's camera-
-        frame error (2 mm), or the thesis's world-frame error (200 mm = its 0.2 m).
+        frame error (2 mm), or the thesis loop's world-frame error (200 mm: our value, the thesis
+        gives no number).
     max_iterations : int
         Captures at most (the search's are not counted).
     max_step_m, max_step_deg : float
