@@ -176,9 +176,9 @@ def _thesis() -> Config:
 
 
 #: Named presets. ``thesis``: the thesis's choices (1024 px TinyRenderer, ORB with 10,000 features
-#: and FAST threshold 0, brute force with cross-check, GMS with rotation, the outlier filter
-#: (0.05 / 30 %, our values: the thesis gives none), world-frame modified Kabsch, a 0.2 m threshold (ours),
-#: the paper's transfer, 200 waypoints (our count: the thesis gives none);
+#: and FAST threshold 0, brute force with cross-check, GMS with rotation, the outlier filter,
+#: world-frame modified Kabsch, the paper's transfer; the filter's 0.05 / 30 %, the loop's 0.2 m
+#: threshold and the 200 waypoints are our values, the thesis's text giving none;
 #: DINO retrieval when ``LITEBOT_VIT_WEIGHTS`` names a checkpoint, else a fixed demonstration as
 #: in its memory test, 4.3). ``default``: our best (512 px, EGL when available, the estimate's
 #: defaults with RANSAC and ICP, the closed loop, rigid transfer, classical retrieval).
