@@ -372,14 +372,20 @@ def _wait_quiet(page, quiet=1.0):
             quiet_since = time.monotonic()
 
 
+def _value(handle):
+    # noUiSlider rounds aria-valuenow to one decimal (0.01 and 0.025 both read "0.0"); the
+    # valuetext carries the slider's own readout format
+    return handle.get_attribute("aria-valuenow"), handle.get_attribute("aria-valuetext")
+
+
 def _nudge(page, handle):
     """Move a slider by keyboard as a user would; return whether its value moved."""
-    start = handle.get_attribute("aria-valuenow")
+    start = _value(handle)
     handle.focus()
     for key in ("ArrowRight", "ArrowLeft"):  # Left when it already sits at its maximum
         for _ in range(3):
             page.keyboard.press(key)
-        if handle.get_attribute("aria-valuenow") != start:
+        if _value(handle) != start:
             return True
     return False
 

@@ -89,6 +89,10 @@ def test_filter_panel_threshold_and_share(mug):
     assert tight <= 0.3 * len(state.outlier.mask)
     c["max_share"].value = 0.0
     assert state.outlier.n_removed == 0  # no split may remove anything
+    assert "at most 0 of" in panel.children[1].value
+    n = len(state.outlier.mask)
+    c["max_share"].value = 0.5  # the cap is shown even where no split moves
+    assert f"at most {n // 2} of {n} may be" in panel.children[1].value
 
 
 def test_filter_panel_segmentation_sources(mug):

@@ -55,3 +55,19 @@ def test_the_panel_ranks_with_the_options_its_controls_spell(corpus):
     png = state.png
     c["view"].value = "lego context"
     assert state.view == "lego context" and state.ranking.best == "lego" and state.png != png
+
+
+def test_top_k_shows_what_it_changes_even_where_no_score_moves(corpus):
+    views = {"mug context": corpus["mug"].context}
+    panel = retrieval_panel(corpus, views)
+    c, text = panel.controls, panel.children[3]
+    c["top_k"].value = 1
+    one = text.value
+    assert "top 1 of the shortlist" in one
+    c["top_k"].value = 5
+    ranked = set(panel.state.ranking.detail["gms"])
+    assert "top 5 of the shortlist" in text.value and text.value != one
+    # every one of the five is either re-ranked or named as left out by the same-blob rule
+    names = list(corpus.names)
+    left = text.value.split("left out, on another blob: ")[-1] if "left out" in text.value else ""
+    assert len(ranked) + len([n for n in names if n in left]) == 5

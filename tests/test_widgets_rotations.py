@@ -63,3 +63,15 @@ def test_readout_shows_the_quaternion(panel):
     panel.sliders["angle"].value = 180.0
     readout = panel.children[0].children[0].children[-1]
     assert "[0.000, 0.000, 1.000, 0.000]" in readout.value
+
+
+def test_sliders_without_effect_are_disabled(panel):
+    s = panel.sliders
+    assert s["azimuth"].disabled and not s["elevation"].disabled  # the default axis is +z
+    png = panel.state.png
+    s["elevation"].value = 30.0
+    assert not s["azimuth"].disabled and panel.state.png != png
+    s["angle"].value = 360.0  # a whole turn: no axis changes anything
+    assert s["azimuth"].disabled and s["elevation"].disabled and not s["angle"].disabled
+    s["angle"].value = -90.0
+    assert not s["azimuth"].disabled and not s["elevation"].disabled

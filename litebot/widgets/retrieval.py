@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Dict, Optional
 
+import numpy as np
+
 from ..viz import figure_png as _render
 from ._panel import wire
 
@@ -38,6 +40,20 @@ class RetrievalPanelState:
     options: object
     ranking: object
     png: bytes
+
+
+def _rerank_readout(ranking, names, options) -> str:
+    """Which of the ``top_k`` best shortlisted were re-ranked, and which the same-blob rule left
+    out (they stand on another live blob than the leader's): what ``top_k`` changes even where
+    no score moves."""
+    if not options.rerank:
+        return ""
+    short = np.asarray(ranking.detail.get("shortlist", []), float)
+    top = [names[i] for i in np.argsort(-short, kind="stable")[:int(options.top_k)]]
+    ranked = {names[i] for i in (ranking.detail.get("gms") or {})}
+    left = [n for n in top if n not in ranked]
+    return (f"<br>top {len(top)} of the shortlist: re-ranked {', '.join(sorted(ranked)) or 'none'}"
+            + (f"; left out, on another blob: {', '.join(left)}" if left else ""))
 
 
 def retrieval_panel(corpus, views: Dict[str, object], truth: Optional[Dict[str, str]] = None,
@@ -105,6 +121,7 @@ def retrieval_panel(corpus, views: Dict[str, object], truth: Optional[Dict[str, 
         verdict = "" if right is None else (" (right)" if ranking.best == right
                                             else f" (wrong: the task is {right})")
         text.value = (f"<b>{ranking.best}</b> {ranking.best_score:.2f}{verdict}"
+                      + _rerank_readout(ranking, names, opts)
                       + (f"<br><i>{ranking.message}</i>" if ranking.message else ""))
 
     box = w.VBox([controls["view"],

@@ -104,7 +104,9 @@ def rotation_panel(azimuth_deg=0.0, elevation_deg=90.0, angle_deg=45.0):
     ipywidgets.VBox
         The panel, not displayed. ``panel.sliders`` maps ``"azimuth"``, ``"elevation"`` and
         ``"angle"`` to their sliders; ``panel.state`` is a :class:`RotationPanelState` kept
-        up to date as sliders move.
+        up to date as sliders move. The azimuth is disabled while the axis points straight up
+        or down (elevation +-90 degrees), and both axis sliders while the angle is a whole
+        number of turns: there they change nothing.
     """
     import ipywidgets as widgets
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -132,6 +134,12 @@ def rotation_panel(azimuth_deg=0.0, elevation_deg=90.0, angle_deg=45.0):
     def update(_change=None):
         rotation = rotation_from_sliders(sliders["azimuth"].value, sliders["elevation"].value,
                                          sliders["angle"].value)
+        # a slider with no effect in this state is disabled: the azimuth at a pole (the axis is
+        # straight up or down whatever it says), both axis sliders at a whole number of turns
+        turn = float(np.remainder(sliders["angle"].value, 360.0))
+        whole_turn = bool(np.isclose(turn, 0.0) or np.isclose(turn, 360.0))
+        sliders["azimuth"].disabled = whole_turn or abs(sliders["elevation"].value) >= 90.0
+        sliders["elevation"].disabled = whole_turn
         ax.clear()
         draw_frames(ax, rotation.matrix, axis=rotation.axis)
         png = _render(figure)
