@@ -163,7 +163,21 @@ def write_gif(frames: List[np.ndarray], path, size=(240, 180), max_frames: int =
     return path
 
 
-class FrameRecorder:
+class _Forwarding:
+    """The part of a :class:`litebot.robot.Robot` that a wrapper passes on unchanged: what the
+    wrapped robot sees and where it is. ``_from_to(X_WE)`` is (current pose, commanded pose)."""
+
+    def capture(self, window=None):
+        return robot_capture(self.robot, window)
+
+    def ee_pose(self):
+        return self.robot.ee_pose()
+
+    def _from_to(self, X_WE):
+        return np.asarray(self.robot.ee_pose(), dtype=float), np.asarray(X_WE, dtype=float)
+
+
+class FrameRecorder(_Forwarding):
     """A :class:`litebot.robot.Robot` that forwards to another and grabs a picture as it moves.
 
     Each ``move_to`` is split into ``pieces`` consecutive moves along the same straight path
@@ -181,15 +195,8 @@ class FrameRecorder:
     def snap(self) -> None:
         self.frames.append(np.asarray(self.grab()))
 
-    def capture(self, window=None):
-        return robot_capture(self.robot, window)
-
-    def ee_pose(self):
-        return self.robot.ee_pose()
-
     def move_to(self, X_WE, steps=None):
-        X0 = np.asarray(self.robot.ee_pose(), dtype=float)
-        X1 = np.asarray(X_WE, dtype=float)
+        X0, X1 = self._from_to(X_WE)
         q0, q1 = matrix_to_quat(X0[:3, :3], project=True), matrix_to_quat(X1[:3, :3], project=True)
         n = self.pieces
         for k in range(1, n + 1):
@@ -213,7 +220,7 @@ class FrameRecorder:
         self.snap()
 
 
-class OvershootingRobot:
+class OvershootingRobot(_Forwarding):
     """A :class:`litebot.robot.Robot` that carries out every move ``gain`` times too far.
 
     A commanded pose ``X`` from the current ``X0`` is the step ``X X0^-1``; this robot moves by
@@ -229,15 +236,8 @@ class OvershootingRobot:
         self.robot = robot
         self.gain = float(gain)
 
-    def capture(self, window=None):
-        return robot_capture(self.robot, window)
-
-    def ee_pose(self):
-        return self.robot.ee_pose()
-
     def move_to(self, X_WE, steps=None):
-        X0 = np.asarray(self.robot.ee_pose(), dtype=float)
-        X1 = np.asarray(X_WE, dtype=float)
+        X0, X1 = self._from_to(X_WE)
         axis, angle = quat_to_axis_angle(matrix_to_quat(X1[:3, :3] @ X0[:3, :3].T, project=True))
         turn = quat_to_matrix(axis_angle_to_quat(axis, self.gain * angle))
         position = X0[:3, 3] + self.gain * (X1[:3, 3] - X0[:3, 3])
