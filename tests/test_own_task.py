@@ -104,6 +104,19 @@ def test_a_child_process_learns_the_task_from_litebot_plugins():
     assert "('toy_duck',)" in out.stdout
 
 
+def test_a_world_of_its_own_process_not_told_of_the_object_says_how_to_tell_it(duck, monkeypatch):
+    """Registered here only (a notebook's cell, no plugin named): the simulator's process does
+    not know the duck, and its error says how to teach it."""
+    from litebot.scenes import parse_trial
+    from litebot.sim.process import WorldProcess
+
+    monkeypatch.delenv("LITEBOT_PLUGINS", raising=False)
+    trial = parse_trial({"id": "toy_duck-1", "task": "toy_duck",
+                         "objects": [{"name": "toy_duck", "position": [0.5, 0, 0.45]}]})
+    with pytest.raises(KeyError, match="--plugin FILE"):
+        WorldProcess.from_trial(trial, image_size=16, renderer="tiny")
+
+
 def test_litebot_suite_names_a_missing_plugin(capsys, monkeypatch):
     from litebot import cli
 

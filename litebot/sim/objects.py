@@ -169,7 +169,9 @@ def urdf_path(name: str) -> str:
         number = name.split("-", 1)[1]
         return f"random_urdfs/{number}/{number}.urdf"
     known = sorted(URDF) + sorted(_REGISTERED) + sorted(CLUTTER_URDF)
-    raise KeyError(f"no object {name!r}; known are {known} and random-NNN")
+    raise KeyError(f"no object {name!r}; known are {known} and random-NNN. An object registered "
+                   "in another process (a notebook's cell) is unknown in this one: register it in "
+                   "a plugin file and pass it with --plugin FILE (or list it in LITEBOT_PLUGINS)")
 
 
 @dataclass
