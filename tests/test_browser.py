@@ -169,6 +169,22 @@ def _stop(proc, base, token):
             pass
 
 
+def _shut_kernels(base, token):
+    """Stop every kernel the server runs: a finished notebook's kernel would otherwise stay up
+    (with its worlds and threads) through the notebooks after it, which share the two cores."""
+    headers = {"Authorization": f"token {token}"}
+    try:
+        with urllib.request.urlopen(urllib.request.Request(f"{base}/api/kernels", headers=headers),
+                                    timeout=10) as response:
+            kernels = json.loads(response.read())
+        for kernel in kernels:
+            request = urllib.request.Request(f"{base}/api/kernels/{kernel['id']}", method="DELETE",
+                                             headers=headers)
+            urllib.request.urlopen(request, timeout=30).close()
+    except (urllib.error.URLError, OSError):
+        pass  # the next notebook's own checks still run; at worst the kernel stays up
+
+
 @pytest.fixture(scope="module")
 def lab():
     """A JupyterLab server on a temporary copy of the notebooks: (base url, token, notebook folder)."""
@@ -473,6 +489,7 @@ def test_notebook_in_browser(notebook, browser, lab):
             _screenshot(page, notebook.name)
         finally:
             context.close()
+            _shut_kernels(base, token)
 
 
 # --- the book ------------------------------------------------------------------------------------
