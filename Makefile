@@ -12,9 +12,10 @@ setup:
 demo: setup
 	$(PY) -m litebot.cli run --out out
 
+# scripts/test.sh: every notebook executed once, in JupyterLab where a browser is there (beside the
+# rest of the suite), else headless.
 test: setup
-	LITEBOT_FAST=1 $(PY) -m pytest -q -m "not browser"
-	$(MAKE) --no-print-directory test-browser
+	PY=$(PY) bash scripts/test.sh
 
 test-browser: setup
 	LITEBOT_FAST=1 $(PY) -m pytest -q -m browser

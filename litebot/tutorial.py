@@ -109,3 +109,59 @@ def references(*keys: str) -> str:
 def solutions(markdown: str) -> List[str]:
     """The fenced ``python`` blocks inside the ``<details>`` sections of one markdown cell."""
     return [code for block in _SOLUTION.findall(markdown) for code in _FENCE.findall(block)]
+
+
+#: The cell tag :func:`with_solutions` gives the solution cells it inserts.
+SOLUTION_TAG = "litebot-solution"
+
+
+def with_solutions(nb):
+    """A copy of the notebook ``nb`` with each exercise's solution inserted as a code cell
+    right after the markdown cell that hides it, so that executing the copy runs every
+    solution's ``assert`` where a reader would paste it.
+
+    Parameters
+    ----------
+    nb : nbformat.NotebookNode
+        A notebook as ``nbformat.read(path, as_version=4)`` gives it (left unchanged).
+
+    Returns
+    -------
+    nbformat.NotebookNode
+        The copy. Each inserted cell is tagged :data:`SOLUTION_TAG` (its ``metadata.tags``), so
+        :func:`without_solutions` can take the cells out again after the copy ran.
+
+    Examples
+    --------
+    >>> import nbformat
+    >>> nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell(
+    ...     "Exercise.\\n<details><summary>Solution</summary>\\n\\n```python\\nassert 1 + 1 == 2\\n```\\n</details>")])
+    >>> [c.cell_type for c in with_solutions(nb).cells], len(nb.cells)
+    (['markdown', 'code'], 1)
+    """
+    import copy
+
+    import nbformat
+
+    out = copy.deepcopy(nb)
+    cells = []
+    for cell in out.cells:
+        cells.append(cell)
+        if cell.cell_type == "markdown":
+            source = cell.source if isinstance(cell.source, str) else "".join(cell.source)
+            for code in solutions(source):
+                inserted = nbformat.v4.new_code_cell(code)
+                inserted.metadata["tags"] = [SOLUTION_TAG]
+                cells.append(inserted)
+    out.cells = cells
+    return out
+
+
+def without_solutions(nb):
+    """A copy of ``nb`` without the cells :func:`with_solutions` inserted (tagged
+    :data:`SOLUTION_TAG`); every other cell, outputs included, is kept as it is."""
+    import copy
+
+    out = copy.deepcopy(nb)
+    out.cells = [c for c in out.cells if SOLUTION_TAG not in c.get("metadata", {}).get("tags", [])]
+    return out

@@ -5,7 +5,9 @@ It is skipped, with the reason, when the ``playwright`` package or a Chromium bi
 everything else that goes wrong fails it.
 
 One JupyterLab server (from this environment, on a free 127.0.0.1 port, with a random token) serves
-a temporary copy of the notebooks, so running cells never writes outputs into the committed ones;
+a temporary copy of the notebooks, each exercise's hidden solution inserted as a code cell where it
+stands (:func:`litebot.tutorial.with_solutions`), so running cells never writes outputs into the
+committed ones and every solution's ``assert`` runs;
 ``data/`` is linked beside the copy so that ``../data/...`` paths resolve. The kernels inherit
 ``LITEBOT_FAST=1`` and the default inline matplotlib backend. For each ``notebooks/*.ipynb`` the
 test opens the notebook, runs "Run > Run All Cells" and checks that
@@ -21,9 +23,13 @@ test opens the notebook, runs "Run > Run All Cells" and checks that
   it, as a panel sets where the slider has no effect in its current state) is skipped: every
   other slider must redraw its panel.
 
+``make test`` sets ``LITEBOT_NOTEBOOKS_IN_BROWSER=1``: the headless ``test_notebook_runs`` then
+skips, this test is the notebooks' one execution, and it fails instead of skipping when Playwright
+or Chromium is missing.
+
 After the notebooks, :func:`test_book_in_browser` builds the book (``make book``'s
-``scripts/book.py``) from the notebooks as this test left them executed, without running them a
-third time, then opens its contents page and one chapter and checks that the figures are there.
+``scripts/book.py``) from the notebooks as this test left them executed (the solution cells taken
+out again), without running them a second time, then opens its contents page and one chapter and checks that the figures are there.
 
 A screenshot of each notebook, taken after the checks or at the failure, is kept as
 ``tests/artifacts/browser_<notebook>.png``, and one of the book's chapter as ``browser_book.png``.
@@ -54,6 +60,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from litebot.tutorial import with_solutions, without_solutions
+
 try:
     from playwright.sync_api import sync_playwright
 except ImportError:  # the skip below says so
@@ -64,6 +72,9 @@ pytestmark = pytest.mark.browser
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = Path(os.environ.get("LITEBOT_BROWSER_NOTEBOOKS") or REPO / "notebooks")
 ARTIFACTS = REPO / "tests" / "artifacts"
+# Set by ``make test``: the headless test_notebook_runs left the execution to this test, which
+# must then run rather than skip.
+IN_BROWSER = os.environ.get("LITEBOT_NOTEBOOKS_IN_BROWSER") == "1"
 RUN_TIMEOUT = float(os.environ.get("LITEBOT_BROWSER_TIMEOUT", "300"))
 STEP_TIMEOUT_MS = 30_000  # any single click, load or selector wait
 KERNEL_TIMEOUT = 90.0  # seconds from opening a notebook to its kernel being connected and idle
@@ -100,8 +111,12 @@ def _free_port():
 
 
 def _stage(root):
-    """Copy the notebooks into ``root/notebooks`` beside a ``root/data`` link to the repo's data."""
+    """Copy the notebooks into ``root/notebooks``, each exercise's solution inserted as a code cell
+    after it (:func:`litebot.tutorial.with_solutions`), beside a ``root/data`` link to the repo's
+    data."""
     shutil.copytree(NOTEBOOKS, root / "notebooks", ignore=shutil.ignore_patterns(".ipynb_checkpoints"))
+    for path in _notebooks():
+        nbformat.write(with_solutions(nbformat.read(path, as_version=4)), root / "notebooks" / path.name)
     if (REPO / "data").exists():
         (root / "data").symlink_to(REPO / "data", target_is_directory=True)
     for name, values in LAB_SETTINGS.items():
@@ -213,13 +228,23 @@ def lab():
             _stop(proc, base, token)
 
 
+def _skip(why):
+    """Skip, unless the headless notebook runs were handed to this test: then fail, since no
+    other test executes the notebooks."""
+    if IN_BROWSER:
+        pytest.fail(f"{why}, and LITEBOT_NOTEBOOKS_IN_BROWSER=1 left the notebooks' execution to "
+                    "this test; run `make setup`, or run the notebooks headless with "
+                    "`LITEBOT_FAST=1 .venv/bin/python -m pytest tests/test_notebooks.py`")
+    pytest.skip(why)
+
+
 @pytest.fixture(scope="module")
 def browser():
     if sync_playwright is None:
-        pytest.skip("the playwright package is not installed (pip install playwright)")
+        _skip("the playwright package is not installed (pip install playwright)")
     executable = _chromium()
     if executable is None:
-        pytest.skip("no Chromium binary found (apt-get install chromium, or set LITEBOT_CHROMIUM)")
+        _skip("no Chromium binary found (apt-get install chromium, or set LITEBOT_CHROMIUM)")
     with sync_playwright() as playwright:
         chromium = playwright.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS,
                                               timeout=STEP_TIMEOUT_MS)
@@ -532,7 +557,12 @@ def test_book_in_browser(browser, lab, tmp_path):
     notebooks = sorted(served.glob("*.ipynb"))
     out = tmp_path / "book"
     if any(map(_was_run, notebooks)):
-        chapters = book.build([served], out, execute_notebooks=False, executed_as=book.FAST)
+        # the book's chapters as a reader gets them: the solutions folded, not run as cells
+        executed = tmp_path / "executed"
+        executed.mkdir()
+        for path in notebooks:
+            nbformat.write(without_solutions(nbformat.read(path, as_version=4)), executed / path.name)
+        chapters = book.build([executed], out, execute_notebooks=False, executed_as=book.FAST)
     else:  # this test alone (-k): nothing ran in Lab, so the builder executes one chapter, short
         notebooks = notebooks[:1]
         chapters = book.build(notebooks, out, budget_s=0)

@@ -3,7 +3,8 @@ from top to bottom with each exercise's hidden solution run where it stands.
 
 Notebooks end with assert cells on what they teach, and every solution checks itself with an
 assert, so executing them here means something. ``LITEBOT_FAST=1`` (set by ``make test``) shrinks
-their loops.
+their loops. Under ``make test`` the execution is JupyterLab's, in ``tests/test_browser.py``
+(``LITEBOT_NOTEBOOKS_IN_BROWSER=1``); run this file alone to execute them headless.
 
 The standard (issue 16), checked by :func:`test_written_to_the_standard`:
 
@@ -26,10 +27,16 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-from litebot.tutorial import solutions
+from litebot.tutorial import solutions, with_solutions
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 IDS = [nb.name for nb in NOTEBOOKS]
+
+#: ``LITEBOT_NOTEBOOKS_IN_BROWSER=1`` (``make test`` sets it) hands the execution to
+#: ``tests/test_browser.py``, which runs the same notebooks, solutions included, in JupyterLab:
+#: each notebook then runs once per ``make test``, not twice. That test fails, rather than skips,
+#: when it cannot run with the flag set, so no notebook goes unexecuted.
+IN_BROWSER = os.environ.get("LITEBOT_NOTEBOOKS_IN_BROWSER") == "1"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
@@ -45,17 +52,6 @@ def test_committed_without_outputs_and_with_kernelspec(path):
 
 def _text(cell):
     return cell["source"] if isinstance(cell["source"], str) else "".join(cell["source"])
-
-
-def with_solutions(nb):
-    """``nb`` with each ``<details>`` solution inserted as a code cell after its markdown cell."""
-    cells = []
-    for cell in nb.cells:
-        cells.append(cell)
-        if cell["cell_type"] == "markdown":
-            cells += [nbformat.v4.new_code_cell(code) for code in solutions(_text(cell))]
-    nb.cells = cells
-    return nb
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
@@ -87,6 +83,9 @@ def test_written_to_the_standard(path):
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=IDS)
 def test_notebook_runs(path, tmp_path):
+    if IN_BROWSER:
+        pytest.skip("LITEBOT_NOTEBOOKS_IN_BROWSER=1: executed, solutions included, by "
+                    "tests/test_browser.py (make test-browser)")
     nb = with_solutions(nbformat.read(path, as_version=4))
     env_before = os.environ.get("LITEBOT_FAST")
     os.environ["LITEBOT_FAST"] = "1"

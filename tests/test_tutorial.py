@@ -33,3 +33,24 @@ def test_solutions_are_the_python_blocks_inside_details():
             "```python\nx = 1\nassert x == 1\n```\n</details>\n<details>\n```python\ny = 2\n```"
             "\n</details>")
     assert tutorial.solutions(cell) == ["x = 1\nassert x == 1\n", "y = 2\n"]
+
+
+def test_solutions_go_in_as_tagged_cells_and_come_out_again():
+    import nbformat
+
+    from litebot.tutorial import SOLUTION_TAG, with_solutions, without_solutions
+
+    exercise = ("1. Add them.\n<details><summary>Solution</summary>\n\n```python\nx = 1 + 1\n"
+                "assert x == 2\n```\n\n```python\nassert x * x == 4\n```\n</details>")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("y = 3"),
+                                         nbformat.v4.new_markdown_cell(exercise),
+                                         nbformat.v4.new_code_cell("assert y == 3")])
+    solved = with_solutions(nb)
+    assert [c.cell_type for c in solved.cells] == ["code", "markdown", "code", "code", "code"]
+    assert [c.source for c in solved.cells[2:4]] == ["x = 1 + 1\nassert x == 2\n", "assert x * x == 4\n"]
+    assert all(c.metadata["tags"] == [SOLUTION_TAG] for c in solved.cells[2:4])
+    assert len(nb.cells) == 3  # the original is left as it was
+    solved.cells[0].outputs = [nbformat.v4.new_output("stream", text="ran")]
+    back = without_solutions(solved)
+    assert [c.source for c in back.cells] == [c.source for c in nb.cells]
+    assert back.cells[0].outputs == solved.cells[0].outputs  # outputs kept
