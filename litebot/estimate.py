@@ -40,8 +40,11 @@ demonstration by :func:`prepare_demo`.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from collections import OrderedDict
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -239,6 +242,12 @@ class EstimateConfig:
         None keeps every pixel.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
+    threads : int
+        Threads one estimate may use. With 2 or more, the live foreground is lifted and
+        clustered (:func:`_live_clouds`) in a worker thread while the keypoints are detected,
+        matched and solved (stages 2-4, which need none of it; ORB and OpenCV's brute force
+        release the GIL), and ``seconds["cloud"]`` counts the wait for it plus the object's
+        picking. 1 runs every stage in turn in the caller's thread. The results are the same.
     """
 
     method: str = "orb"
@@ -294,6 +303,7 @@ class EstimateConfig:
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     min_depth_m: float | None = None
     seed: int = 0
+    threads: int = 2
 
     def __post_init__(self):
         if self.segmentation not in SEGMENTATION_SOURCES:
@@ -1330,11 +1340,55 @@ class ObjectPoints:
     picked_demo: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class LiveClouds:
+    """The live foreground lifted and clustered (:func:`_live_clouds`): all that
+    :func:`_object_points` needs of the live capture beyond the keypoint solve.
+
+    Attributes
+    ----------
+    cloud : ObjectCloud
+        Clustered at ``config.part_m`` for a one-part demonstration object, else at
+        ``config.cluster_m`` (a domino line is one cluster).
+    fine : ObjectCloud or None
+        For an object of several parts, the same foreground clustered at ``config.part_m``
+        (:func:`_alike_parts`); None when it was not asked for.
+    """
+
+    cloud: ObjectCloud
+    fine: ObjectCloud | None = None
+
+
+def _live_clouds(obs_live, fg_live: Foreground, demo: DemoFeatures, config: EstimateConfig,
+                 fine: bool = False) -> LiveClouds:
+    """The live foreground ``fg_live`` lifted and clustered, at the part distance as well when
+    ``fine`` (:class:`LiveClouds`). Needs no keypoints: :func:`estimate_stages` runs it in a
+    worker thread during stages 2-4 (``config.threads``)."""
+    cloud = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    return LiveClouds(cloud, _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
+                      if fine else None)
+
+
+def _wants_fine(demo: DemoFeatures, config: EstimateConfig) -> bool:
+    """Whether :func:`_object_points` will likely need :attr:`LiveClouds.fine` (it does when
+    the demonstration's object of several parts has at least 10 points)."""
+    return demo.parts > 1 and config.shape_pick
+
+
 def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
-                   solve: KeypointSolve, config: EstimateConfig) -> ObjectPoints:
-    """The live foreground lifted and clustered, and the object picked on both sides."""
+                   solve: KeypointSolve, config: EstimateConfig,
+                   clouds: LiveClouds | Future | None = None) -> ObjectPoints:
+    """The live foreground lifted and clustered, and the object picked on both sides.
+
+    ``clouds`` is :func:`_live_clouds` of ``fg_live`` when the caller started it already (a
+    :class:`~concurrent.futures.Future` of one: waited for here, and the wait counted in
+    ``seconds["cloud"]``); computed here when None."""
     t0 = time.perf_counter()
-    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    if isinstance(clouds, Future):
+        clouds = clouds.result()
+    if clouds is None:
+        clouds = _live_clouds(obs_live, fg_live, demo, config)
+    cloud_live = clouds.cloud
     uv_in_live, uv_in_demo = solve.uv_inliers
     in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
     src = demo.cloud.p_W[in_demo]
@@ -1343,14 +1397,32 @@ def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
         like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
     picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
     if demo.parts > 1 and like is not None:
-        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
-                              obs_live.rgb, like[0], colour)
+        fine = clouds.fine
+        if fine is None:
+            fine = _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
+        picked = _alike_parts(picked, fine, obs_live.rgb, like[0], colour)
     dst = cloud_live.p_W[picked]
     if demo.parts == 1:
         dst = dst[_main_part(dst, src, config.part_m)]
     seconds = OrderedDict(cloud=time.perf_counter() - t0)
     return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)),
                         cloud_live, picked, in_demo)
+
+
+#: The estimate's worker pools by (process, workers), each started on first use: a forked
+#: child starts its own, threads not surviving a fork.
+_POOLS: dict = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The estimate's pool of ``workers`` threads (:attr:`EstimateConfig.threads` - 1)."""
+    key = (os.getpid(), workers)
+    with _POOLS_LOCK:
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="litebot-estimate")
+    return pool
 
 
 @dataclass(frozen=True)
@@ -1614,6 +1686,11 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     fg = _live_foreground(obs_live, config)
     if not fg:
         return EstimateStages(demo, **{**none, "foreground": fg}, estimate=_fail([fg], fg.message))
+    clouds = None
+    if config.use_icp and config.threads > 1:
+        # the live clouds need the foreground only: lifted in a worker during stages 2-4
+        clouds = _pool(config.threads - 1).submit(_live_clouds, obs_live, fg.foreground, demo,
+                                                  config, _wants_fine(demo, config))
     keypoints = _live_keypoints(obs_live, fg.foreground, demo, config)
     matched = _keypoint_matches(keypoints.features, demo, obs_live, obs_demo, fg.foreground, config)
     solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
@@ -1635,7 +1712,7 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
                                                              "keypoints", **kw))
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
-    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config)
+    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config, clouds)
     fitted = _icp_fit(points, solve, obs_live, obs_demo, config, demo.parts, prior)
     ctx = FitContext(points.src, fitted.dst, obs_live, obs_demo, fg.foreground, demo.foreground,
                      matched.matches)
