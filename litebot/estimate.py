@@ -559,11 +559,31 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig, cluster_m: float | None 
             block, np.ones((g, g), np.uint8), anchor=(0, 0),
             borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else block
     r = max(1, int(round(r_px / g)))
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    joined = cv2.dilate(coarse, disc)
-    _, cells = cv2.connectedComponents(joined, connectivity=8)
-    cells = cells.astype(np.int32, copy=False)
+    cells = _join_cells(coarse, r, None if box is None else (r0 // g, (r1 - 1) // g + 1,
+                                                             c0 // g, (c1 - 1) // g + 1))
     return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask, fg.height[rows, cols])
+
+
+def _join_cells(coarse: np.ndarray, r: int, box) -> np.ndarray:
+    """Labels (int32, the shape of ``coarse``) of the 8-connected parts of the occupied
+    cells ``coarse`` (uint8) dilated by a disc of radius ``r`` cells, 0 where none reaches.
+
+    Only the cells of ``box`` (``(row0, row1, col0, col1)``, half-open, holding every occupied
+    one; None when none is) grown by ``r`` can be set: the dilation and the labelling run on
+    them alone, at 512 px with one-pixel cells a tenth of the image. The crop starts on even
+    rows and columns, so that OpenCV's labelling, which scans 2 x 2 blocks, numbers the parts
+    in the order it does on the whole image."""
+    h, w = coarse.shape
+    cells = np.zeros((h, w), np.int32)
+    if box is None:
+        return cells
+    a0, a1 = max(0, box[0] - r - 1), min(h, box[1] + r + 1)
+    b0, b1 = max(0, box[2] - r - 1), min(w, box[3] + r + 1)
+    a0, b0 = a0 - a0 % 2, b0 - b0 % 2
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    joined = cv2.dilate(coarse[a0:a1, b0:b1], disc)
+    cells[a0:a1, b0:b1] = cv2.connectedComponents(joined, connectivity=8)[1]
+    return cells
 
 
 def _shape(cloud: ObjectCloud, keep: np.ndarray) -> np.ndarray:

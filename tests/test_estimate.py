@@ -570,3 +570,25 @@ def test_components_are_scipys_connected_components():
     assert n == n_ref > 3
     same = label[:, None] == label[None, :]
     assert np.array_equal(same, ref[:, None] == ref[None, :])
+
+
+def test_cells_are_joined_and_numbered_as_on_the_whole_image():
+    """:func:`_join_cells` dilates and labels only the occupied cells' box (grown by the
+    disc): the same labels, numbered alike, as OpenCV's dilation and labelling of the whole
+    grid, on random blobs and specks of grids up to 1024 cells a side."""
+    import cv2
+
+    from litebot.estimate import _bounds, _join_cells
+
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        h, w = rng.integers(8, 1024 if trial % 3 == 0 else 200, size=2)
+        coarse = np.zeros((h, w), np.uint8)
+        for _ in range(rng.integers(0, 12)):
+            y, x = rng.integers(0, h), rng.integers(0, w)
+            coarse[y:y + rng.integers(1, 60), x:x + rng.integers(1, 60)] = 1
+        coarse[rng.random((h, w)) < rng.choice([0.0, 0.001])] = 1
+        r = int(rng.integers(1, 10))
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        whole = cv2.connectedComponents(cv2.dilate(coarse, disc), connectivity=8)[1]
+        assert np.array_equal(_join_cells(coarse, r, _bounds(coarse > 0)), whole), trial
