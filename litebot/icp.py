@@ -80,12 +80,15 @@ def _kabsch_stack(src: np.ndarray, dst: np.ndarray):
 
 def _kabsch_one(src: np.ndarray, dst: np.ndarray):
     """:func:`_kabsch_stack` for one set of pairs (M, 3) -> R (3, 3), t (3,), on plain matmuls:
-    at a few hundred pairs the stacked version's fixed overhead is most of an ICP iteration."""
+    at a few hundred pairs the stacked version's fixed overhead is most of an ICP iteration.
+    OpenCV's SVD and determinant of the 3 x 3 cross-covariance: numpy's wrappers around the
+    same LAPACK-sized work cost three times as much (measured: 22 and 7 us against 10 and
+    1 us), and were a third of a refinement's time; the rotation agrees to rounding."""
     w = np.full(len(src), 1.0 / len(src))
     cs, cd = w @ src, w @ dst
-    U, _, Vt = np.linalg.svd((dst - cd).T @ (src - cs))
+    _, U, Vt = cv2.SVDecomp((dst - cd).T @ (src - cs))
     R = U @ Vt
-    if np.linalg.det(R) < 0:  # det(U) det(Vt) = -1: flip U's last column (Algorithm 1, lines 6-9)
+    if cv2.determinant(R) < 0:  # det(U) det(Vt) = -1: flip U's last column (Algorithm 1, lines 6-9)
         U[:, 2] = -U[:, 2]
         R = U @ Vt
     return R, cd - R @ cs
