@@ -327,8 +327,12 @@ def valid_depth(depth: np.ndarray, far: float, margin: float = 1e-3) -> np.ndarr
     mask : ndarray of bool, same shape as ``depth``
     """
     depth = np.asarray(depth)
+    # NaN fails both comparisons and an infinity one of them, so they test finiteness too:
+    # two full-size passes instead of five (a capture's depth is a megabyte at 512 px)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(depth) & (depth > 0) & (depth < far * (1.0 - margin))
+        valid = depth > 0
+        valid &= depth < far * (1.0 - margin)
+    return valid
 
 
 def pixel_centres(height: int, width: int) -> np.ndarray:

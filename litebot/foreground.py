@@ -172,17 +172,32 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
     height = np.add.outer(b * n32[1] + n32[2], a * n32[0])             # ray . normal, (H, W)
     height *= depth
     height += np.float32(offset)
-    height[~valid] = np.nan
+    np.copyto(height, np.float32(np.nan), where=np.logical_not(valid, out=valid))
     with np.errstate(invalid="ignore"):
-        share = float(np.count_nonzero(np.abs(height) < inlier_distance) / n_valid)
+        # |h| < d as -d < h < d: the same test (the bound rounds alike either sign) without
+        # a full-size float array for |h|
+        near = height < inlier_distance
+        near &= height > -inlier_distance
+        share = float(np.count_nonzero(near) / n_valid)
         mask = height > margin
     if share < min_inlier_share:
         return _fail(depth.shape, start, f"no dominant plane: the best plane holds {share:.0%} of the "
                      f"valid pixels (< {min_inlier_share:.0%}); is the table in view?")
-    if min_part_px > 1 and mask.any():
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
-        small = stats[:, cv2.CC_STAT_AREA] < min_part_px
-        small[0] = False  # the background
-        if small[1:].any():
-            mask &= ~small[labels]
+    if min_part_px > 1:
+        _drop_small_parts(mask, min_part_px)
     return Foreground(mask, normal, offset, share, height, time.perf_counter() - start)
+
+
+def _drop_small_parts(mask: np.ndarray, min_px: int) -> None:
+    """Clear, in place, the 8-connected parts of ``mask`` (bool, (H, W)) smaller than
+    ``min_px`` pixels. They are labelled on the mask's bounding box only, which holds all of
+    them: at 512 px an object covers a few per cent of the image."""
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    if w == 0:
+        return
+    box = mask[y:y + h, x:x + w]
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(box.view(np.uint8), connectivity=8)
+    small = stats[:, cv2.CC_STAT_AREA] < min_px
+    small[0] = False  # the background
+    if small[1:].any():
+        box &= ~small[labels]

@@ -110,3 +110,25 @@ def test_specks_of_depth_noise_are_dropped():
     near_box = cv2.dilate(box.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     assert not (fg.mask & ~near_box).any()
     assert (fg.mask & box).sum() >= 0.99 * box.sum()
+
+
+def test_small_parts_are_dropped_as_on_the_whole_image():
+    """:func:`litebot.foreground._drop_small_parts` labels the mask's bounding box only: the
+    same pixels survive as when the whole image is labelled, on random blobs and specks."""
+    import cv2
+
+    from litebot.foreground import _drop_small_parts
+
+    rng = np.random.default_rng(6)
+    for trial in range(200):
+        h, w = rng.integers(4, 300, size=2)
+        mask = rng.random((h, w)) < rng.choice([0.0, 0.002, 0.05])
+        for _ in range(rng.integers(0, 4)):
+            y, x = rng.integers(0, h), rng.integers(0, w)
+            mask[y:y + rng.integers(1, 40), x:x + rng.integers(1, 40)] = True
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+        small = stats[:, cv2.CC_STAT_AREA] < 16
+        small[0] = False
+        whole = mask & ~small[labels]
+        _drop_small_parts(mask, 16)
+        assert np.array_equal(mask, whole), trial
