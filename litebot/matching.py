@@ -195,7 +195,13 @@ def brute_force(f_live: Features, f_demo: Features, cross_check: bool = True,
                               + ((f_live if not f_live else f_demo).message or "nothing to match"))
     start = time.perf_counter()
     k = 2 if ratio is not None and len(f_demo) >= 2 else 1
-    dist, train = _nearest(f_live.descriptors, f_demo.descriptors, code, k)
+    table = _hamming_table(f_live.descriptors, f_demo.descriptors) if (
+        code == cv2.NORM_HAMMING and k == 1) else None
+    if table is not None:
+        train = table.argmin(axis=1)[:, None]  # the first of equal distances, as OpenCV's
+        dist = np.take_along_axis(table, train, axis=1).astype(np.float64)
+    else:
+        dist, train = _nearest(f_live.descriptors, f_demo.descriptors, code, k)
     query, train = np.arange(len(f_live)), train[:, 0]
     result = Matches(query, train, dist[:, 0], f_live.uv[query], f_demo.uv[train],
                      shape_live=tuple(f_live.image_shape), shape_demo=tuple(f_demo.image_shape))
@@ -206,7 +212,11 @@ def brute_force(f_live: Features, f_demo: Features, cross_check: bool = True,
         # only the demo keypoints some live one chose need their own nearest live keypoint
         chosen = np.unique(train)
         best_live = np.full(len(f_demo), -1)
-        best_live[chosen] = _nearest(f_demo.descriptors[chosen], f_live.descriptors, code, 1)[1][:, 0]
+        if table is not None:
+            best_live[chosen] = table[:, chosen].argmin(axis=0)
+        else:
+            best_live[chosen] = _nearest(f_demo.descriptors[chosen], f_live.descriptors, code,
+                                         1)[1][:, 0]
         result = result.with_stage("cross_check", best_live[train] == query, time.perf_counter() - t0)
     if ratio is not None:
         if k == 2:
@@ -224,6 +234,33 @@ def _nearest(query: np.ndarray, train: np.ndarray, code: int, k: int):
     dtype = cv2.CV_32F if code == cv2.NORM_L2 else cv2.CV_32S
     dist, idx = cv2.batchDistance(query, train, dtype, normType=code, K=k)
     return dist.astype(np.float64), idx.astype(int)
+
+
+#: Largest table of descriptor pairs :func:`_hamming_table` fills (2 bytes a pair): two
+#: thousand keypoints a side; beyond it OpenCV's row-by-row search needs no table.
+HAMMING_TABLE_PAIRS = 1 << 22
+
+
+def _hamming_table(query: np.ndarray, train: np.ndarray) -> np.ndarray | None:
+    """Hamming distances of every query descriptor to every train one, ndarray of shape
+    (N, M), uint16; None when the descriptors are not uint8 rows of whole 64-bit words or the
+    table would exceed :data:`HAMMING_TABLE_PAIRS`.
+
+    One table serves both directions of the cross check, where OpenCV's ``batchDistance`` is
+    run once each way; numpy's XOR and bit count over 64-bit words fill it in about half the
+    time of one of those runs (measured at 512 px: 1.4 against 2.0-3.1 ms for 353 x 369 ORB
+    descriptors). Distances are exact integers, so the nearest (the first on a tie) is the
+    one OpenCV finds."""
+    if (query.dtype != np.uint8 or train.dtype != np.uint8 or query.shape[1] % 8
+            or query.shape[1] != train.shape[1] or len(query) * len(train) > HAMMING_TABLE_PAIRS
+            or not hasattr(np, "bitwise_count")):
+        return None
+    q = np.ascontiguousarray(query).view(np.uint64)
+    t = np.ascontiguousarray(train).view(np.uint64)
+    table = np.zeros((len(q), len(t)), np.uint16)  # up to 64 bits a word: no uint8 sum
+    for k in range(q.shape[1]):
+        table += np.bitwise_count(q[:, None, k] ^ t[None, :, k])
+    return table
 
 
 def image_size(shape) -> tuple:

@@ -1,5 +1,7 @@
 """Tests of brute force, GMS, the thesis's outlier filter and the segmentation filter (3.7.2, 5.2)."""
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -42,6 +44,36 @@ def test_brute_force_candidates_and_cross_check(rotated):
     assert {(d.queryIdx, d.trainIdx) for d in ref} == set(zip(m.query[m.final], m.train[m.final]))
     assert m.counts["candidates"] == len(f_live) and m.counts["cross_check"] == len(ref)
     assert "brute_force" in m.seconds
+
+
+
+def test_brute_force_by_one_table_matches_opencvs_search_both_ways(rotated, monkeypatch):
+    """The Hamming table (one for both directions) and OpenCV's batchDistance, run each way,
+    choose the same candidates and mutual pairs, ties included (descriptors drawn from a few
+    distinct rows, so most distances tie), and a pair of complements (256 bits apart) stays the
+    farthest."""
+    from litebot import matching
+
+    def first(f, n):
+        return replace(f, uv=f.uv[:n], descriptors=f.descriptors[:n], size=f.size[:n],
+                       angle=f.angle[:n], response=f.response[:n], octave=f.octave[:n])
+
+    rng = np.random.default_rng(7)
+    f_live, f_demo = first(rotated[0], 900), first(rotated[1], 800)  # a table's size
+    rows = rng.integers(0, 256, (6, 32), dtype=np.uint8)
+    tied_live = replace(f_live, descriptors=rows[rng.integers(0, 6, len(f_live))])
+    tied_demo = replace(f_demo, descriptors=rows[rng.integers(0, 6, len(f_demo))])
+    far = replace(f_demo, descriptors=np.concatenate([~tied_live.descriptors[:1],
+                                                      tied_demo.descriptors[1:]]))
+    for a, b in ((f_live, f_demo), (tied_live, tied_demo), (tied_live, far)):
+        by_table = brute_force(a, b)
+        monkeypatch.setattr(matching, "HAMMING_TABLE_PAIRS", 0)
+        by_opencv = brute_force(a, b)
+        monkeypatch.undo()
+        assert matching._hamming_table(a.descriptors, b.descriptors) is not None
+        assert np.array_equal(by_table.train, by_opencv.train)
+        assert np.array_equal(by_table.distance, by_opencv.distance)
+        assert np.array_equal(by_table.final, by_opencv.final)
 
 
 def test_ratio_stage(rotated):
