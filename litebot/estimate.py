@@ -378,6 +378,10 @@ class DemoFeatures:
         Why the demonstration cannot be used, when it cannot. Falsy then.
     parts : int
         Parts of the demonstration's object, ``part_m`` apart (ten dominoes, one mug).
+    looks : dict of int -> tuple
+        For each cluster of ``cloud`` with at least 10 points, by its label: its number of
+        points, its :func:`_shape` and its :func:`_colour`, which :func:`_object_points` compares
+        the live clusters with (measured once here rather than in every estimate).
     """
 
     foreground: Foreground | None
@@ -386,6 +390,7 @@ class DemoFeatures:
     seconds: dict
     message: str = ""
     parts: int = 1
+    looks: dict = field(default_factory=dict)
 
     def __bool__(self) -> bool:
         return not self.message
@@ -719,7 +724,7 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
     t0 = time.perf_counter()
     feats = _detect(obs_demo.rgb, fg, config)
     seconds["orb"] = time.perf_counter() - t0
-    parts = 1
+    parts, looks = 1, {}
     if config.use_icp:
         t0 = time.perf_counter()
         cloud = _cloud(obs_demo, fg, config)
@@ -728,9 +733,35 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
             fine = _cloud(obs_demo, fg, config, cluster_m=config.part_m).label[obj]
             sizes = np.bincount(fine)
             parts = int(np.count_nonzero(sizes >= 0.02 * obj.sum()))  # specks are no parts
+        if config.shape_pick:
+            looks = _looks(cloud, obs_demo.rgb)
         seconds["cloud"] = time.perf_counter() - t0
     msg = "" if feats or config.use_icp else f"demonstration: no keypoints ({feats.message})"
-    return DemoFeatures(fg, feats, cloud, seconds, msg, max(parts, 1))
+    return DemoFeatures(fg, feats, cloud, seconds, msg, max(parts, 1), looks)
+
+
+def _looks(cloud: ObjectCloud, rgb: np.ndarray) -> dict:
+    """:attr:`DemoFeatures.looks` of ``cloud``: label -> (points, :func:`_shape`, :func:`_colour`)
+    of each cluster of at least 10 points."""
+    ids, counts = np.unique(cloud.label, return_counts=True)
+    out = {}
+    for i, n in zip(ids.tolist(), counts.tolist()):
+        if n >= 10:
+            keep = cloud.label == i
+            out[i] = (n, _shape(cloud, keep), _colour(cloud, keep, rgb))
+    return out
+
+
+def _look(demo: DemoFeatures, keep: np.ndarray, rgb: np.ndarray) -> tuple:
+    """(:func:`_shape`, :func:`_colour`) of the demonstration points ``keep``, one whole
+    cluster of ``demo.cloud`` as :func:`_pick_object` returns it: from ``demo.looks`` when
+    they are there, else measured."""
+    labels = demo.cloud.label[keep]
+    if len(labels):
+        n, shape, colour = demo.looks.get(int(labels[0]), (-1, None, None))
+        if n == len(labels):  # all of that cluster, so exactly the points measured
+            return shape, colour
+    return _shape(demo.cloud, keep), _colour(demo.cloud, keep, rgb)
 
 
 def _no_features(obs, config) -> Features:
@@ -1414,7 +1445,7 @@ def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
     src = demo.cloud.p_W[in_demo]
     like = colour = None
     if config.shape_pick and len(src) >= 10:
-        like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
+        like, colour = _look(demo, in_demo, obs_demo.rgb)
     picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
     if demo.parts > 1 and like is not None:
         fine = clouds.fine
