@@ -256,10 +256,15 @@ def _hamming_table(query: np.ndarray, train: np.ndarray) -> np.ndarray | None:
             or not hasattr(np, "bitwise_count")):
         return None
     q = np.ascontiguousarray(query).view(np.uint64)
-    t = np.ascontiguousarray(train).view(np.uint64)
-    table = np.zeros((len(q), len(t)), np.uint16)  # up to 64 bits a word: no uint8 sum
-    for k in range(q.shape[1]):
-        table += np.bitwise_count(q[:, None, k] ^ t[None, :, k])
+    t = np.ascontiguousarray(np.ascontiguousarray(train).view(np.uint64).T)  # (words, M)
+    table = np.zeros((len(q), t.shape[1]), np.uint16)
+    for k in range(0, q.shape[1], 2):
+        # two words differ in at most 128 bits: their counts add up in uint8, and are widened
+        # once per pair of words
+        bits = np.bitwise_count(q[:, k, None] ^ t[k])
+        if k + 1 < q.shape[1]:
+            bits += np.bitwise_count(q[:, k + 1, None] ^ t[k + 1])
+        table += bits
     return table
 
 

@@ -76,6 +76,20 @@ def test_brute_force_by_one_table_matches_opencvs_search_both_ways(rotated, monk
         assert np.array_equal(by_table.final, by_opencv.final)
 
 
+
+@pytest.mark.parametrize("width", [8, 24, 32, 40])
+def test_hamming_table_counts_every_bit(width):
+    """The table's distances are the bits in which two descriptors differ, for any number of
+    64-bit words (odd ones too), up to all of them."""
+    from litebot.matching import _hamming_table
+
+    rng = np.random.default_rng(width)
+    a = rng.integers(0, 256, (50, width), dtype=np.uint8)
+    b = np.concatenate([rng.integers(0, 256, (40, width), dtype=np.uint8), ~a[:3]])
+    bits = np.unpackbits(a[:, None, :] ^ b[None, :, :], axis=2).sum(axis=2)
+    assert np.array_equal(_hamming_table(a, b), bits) and bits.max() == 8 * width
+
+
 def test_ratio_stage(rotated):
     f_live, f_demo, A = rotated
     m = brute_force(f_live, f_demo, cross_check=False, ratio=0.7)
