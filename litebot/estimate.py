@@ -421,7 +421,9 @@ class MotionEstimate:
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float
-        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``).
+        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``),
+        in the caller's thread: with ``config.threads > 1``, ``"cloud"`` counts the wait for
+        the live clouds lifted in a worker meanwhile, not their lifting.
     n_inliers : int
         Keypoint inliers of the solve.
     inlier_share : float
@@ -1370,7 +1372,9 @@ class ObjectPoints:
     dst : ndarray of shape (M, 3)
         The live capture's, metres.
     seconds : OrderedDict of str -> float
-        ``"cloud"``, seconds.
+        ``"cloud"``, seconds: lifting and clustering the live foreground and picking the
+        object; with ``config.threads > 1`` the lifting ran in a worker during stages 2-4, and
+        only the wait for it (if any) and the picking count here.
     counts : OrderedDict of str -> int
         ``"points_demo"``, ``"points_live"``.
     cloud_live : ObjectCloud or None
