@@ -309,6 +309,8 @@ class EstimateConfig:
         if self.segmentation not in SEGMENTATION_SOURCES:
             raise ValueError(f"segmentation must be one of {SEGMENTATION_SOURCES}, "
                              f"got {self.segmentation!r}")
+        if self.threads < 1:
+            raise ValueError(f"threads must be at least 1 (1: every stage in turn), got {self.threads}")
 
     @property
     def needs_foreground(self) -> bool:
