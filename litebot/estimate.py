@@ -245,9 +245,12 @@ class EstimateConfig:
     threads : int
         Threads one estimate may use. With 2 or more, the live foreground is lifted and
         clustered (:func:`_live_clouds`) in a worker thread while the keypoints are detected,
-        matched and solved (stages 2-4, which need none of it; ORB and OpenCV's brute force
-        release the GIL), and ``seconds["cloud"]`` counts the wait for it plus the object's
-        picking. 1 runs every stage in turn in the caller's thread. The results are the same.
+        matched and solved (stages 2-4, which need none of it; ORB and the matching's large
+        array operations release the GIL), and ``seconds["cloud"]`` counts the wait for it
+        plus the object's picking. 1 runs every stage in turn in the caller's thread. The
+        results are the same. It saves the lifting's time (about 1 ms at 512 px) only while
+        a second core is idle; on a machine whose cores are all busy the two settings measured
+        alike.
     """
 
     method: str = "orb"
