@@ -40,8 +40,11 @@ demonstration by :func:`prepare_demo`.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from collections import OrderedDict
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -239,6 +242,15 @@ class EstimateConfig:
         None keeps every pixel.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
+    threads : int
+        Threads one estimate may use. With 2 or more, the live foreground is lifted and
+        clustered (:func:`_live_clouds`) in a worker thread while the keypoints are detected,
+        matched and solved (stages 2-4, which need none of it; ORB and the matching's large
+        array operations release the GIL), and ``seconds["cloud"]`` counts the wait for it
+        plus the object's picking. 1 runs every stage in turn in the caller's thread. The
+        results are the same. It saves the lifting's time (about 1 ms at 512 px) only while
+        a second core is idle; on a machine whose cores are all busy the two settings measured
+        alike.
     """
 
     method: str = "orb"
@@ -294,11 +306,14 @@ class EstimateConfig:
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     min_depth_m: float | None = None
     seed: int = 0
+    threads: int = 2
 
     def __post_init__(self):
         if self.segmentation not in SEGMENTATION_SOURCES:
             raise ValueError(f"segmentation must be one of {SEGMENTATION_SOURCES}, "
                              f"got {self.segmentation!r}")
+        if self.threads < 1:
+            raise ValueError(f"threads must be at least 1 (1: every stage in turn), got {self.threads}")
 
     @property
     def needs_foreground(self) -> bool:
@@ -368,6 +383,10 @@ class DemoFeatures:
         Why the demonstration cannot be used, when it cannot. Falsy then.
     parts : int
         Parts of the demonstration's object, ``part_m`` apart (ten dominoes, one mug).
+    looks : dict of int -> tuple
+        For each cluster of ``cloud`` with at least 10 points, by its label: its number of
+        points, its :func:`_shape` and its :func:`_colour`, which :func:`_object_points` compares
+        the live clusters with (measured once here rather than in every estimate).
     """
 
     foreground: Foreground | None
@@ -376,6 +395,7 @@ class DemoFeatures:
     seconds: dict
     message: str = ""
     parts: int = 1
+    looks: dict = field(default_factory=dict)
 
     def __bool__(self) -> bool:
         return not self.message
@@ -406,7 +426,9 @@ class MotionEstimate:
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float
-        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``).
+        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``),
+        in the caller's thread: with ``config.threads > 1``, ``"cloud"`` counts the wait for
+        the live clouds lifted in a worker meanwhile, not their lifting.
     n_inliers : int
         Keypoint inliers of the solve.
     inlier_share : float
@@ -549,11 +571,31 @@ def _cloud(obs, fg: Foreground, config: EstimateConfig, cluster_m: float | None 
             block, np.ones((g, g), np.uint8), anchor=(0, 0),
             borderType=cv2.BORDER_REPLICATE)[::g, ::g] if g > 1 else block
     r = max(1, int(round(r_px / g)))
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    joined = cv2.dilate(coarse, disc)
-    _, cells = cv2.connectedComponents(joined, connectivity=8)
-    cells = cells.astype(np.int32, copy=False)
+    cells = _join_cells(coarse, r, None if box is None else (r0 // g, (r1 - 1) // g + 1,
+                                                             c0 // g, (c1 - 1) // g + 1))
     return ObjectCloud(p_W, uv, cells[rows // g, cols // g], cells, g, mask, fg.height[rows, cols])
+
+
+def _join_cells(coarse: np.ndarray, r: int, box) -> np.ndarray:
+    """Labels (int32, the shape of ``coarse``) of the 8-connected parts of the occupied
+    cells ``coarse`` (uint8) dilated by a disc of radius ``r`` cells, 0 where none reaches.
+
+    Only the cells of ``box`` (``(row0, row1, col0, col1)``, half-open, holding every occupied
+    one; None when none is) grown by ``r`` can be set: the dilation and the labelling run on
+    them alone, at 512 px with one-pixel cells a tenth of the image. The crop starts on even
+    rows and columns, so that OpenCV's labelling, which scans 2 x 2 blocks, numbers the parts
+    in the order it does on the whole image."""
+    h, w = coarse.shape
+    cells = np.zeros((h, w), np.int32)
+    if box is None:
+        return cells
+    a0, a1 = max(0, box[0] - r - 1), min(h, box[1] + r + 1)
+    b0, b1 = max(0, box[2] - r - 1), min(w, box[3] + r + 1)
+    a0, b0 = a0 - a0 % 2, b0 - b0 % 2
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    joined = cv2.dilate(coarse[a0:a1, b0:b1], disc)
+    cells[a0:a1, b0:b1] = cv2.connectedComponents(joined, connectivity=8)[1]
+    return cells
 
 
 def _shape(cloud: ObjectCloud, keep: np.ndarray) -> np.ndarray:
@@ -689,7 +731,7 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
     t0 = time.perf_counter()
     feats = _detect(obs_demo.rgb, fg, config)
     seconds["orb"] = time.perf_counter() - t0
-    parts = 1
+    parts, looks = 1, {}
     if config.use_icp:
         t0 = time.perf_counter()
         cloud = _cloud(obs_demo, fg, config)
@@ -698,9 +740,35 @@ def prepare_demo(obs_demo, config: EstimateConfig = EstimateConfig()) -> DemoFea
             fine = _cloud(obs_demo, fg, config, cluster_m=config.part_m).label[obj]
             sizes = np.bincount(fine)
             parts = int(np.count_nonzero(sizes >= 0.02 * obj.sum()))  # specks are no parts
+        if config.shape_pick:
+            looks = _looks(cloud, obs_demo.rgb)
         seconds["cloud"] = time.perf_counter() - t0
     msg = "" if feats or config.use_icp else f"demonstration: no keypoints ({feats.message})"
-    return DemoFeatures(fg, feats, cloud, seconds, msg, max(parts, 1))
+    return DemoFeatures(fg, feats, cloud, seconds, msg, max(parts, 1), looks)
+
+
+def _looks(cloud: ObjectCloud, rgb: np.ndarray) -> dict:
+    """:attr:`DemoFeatures.looks` of ``cloud``: label -> (points, :func:`_shape`, :func:`_colour`)
+    of each cluster of at least 10 points."""
+    ids, counts = np.unique(cloud.label, return_counts=True)
+    out = {}
+    for i, n in zip(ids.tolist(), counts.tolist()):
+        if n >= 10:
+            keep = cloud.label == i
+            out[i] = (n, _shape(cloud, keep), _colour(cloud, keep, rgb))
+    return out
+
+
+def _look(demo: DemoFeatures, keep: np.ndarray, rgb: np.ndarray) -> tuple:
+    """(:func:`_shape`, :func:`_colour`) of the demonstration points ``keep``, one whole
+    cluster of ``demo.cloud`` as :func:`_pick_object` returns it: from ``demo.looks`` when
+    they are there, else measured."""
+    labels = demo.cloud.label[keep]
+    if len(labels):
+        n, shape, colour = demo.looks.get(int(labels[0]), (-1, None, None))
+        if n == len(labels):  # all of that cluster, so exactly the points measured
+            return shape, colour
+    return _shape(demo.cloud, keep), _colour(demo.cloud, keep, rgb)
 
 
 def _no_features(obs, config) -> Features:
@@ -1309,7 +1377,9 @@ class ObjectPoints:
     dst : ndarray of shape (M, 3)
         The live capture's, metres.
     seconds : OrderedDict of str -> float
-        ``"cloud"``, seconds.
+        ``"cloud"``, seconds: lifting and clustering the live foreground and picking the
+        object; with ``config.threads > 1`` the lifting ran in a worker during stages 2-4, and
+        only the wait for it (if any) and the picking count here.
     counts : OrderedDict of str -> int
         ``"points_demo"``, ``"points_live"``.
     cloud_live : ObjectCloud or None
@@ -1330,27 +1400,89 @@ class ObjectPoints:
     picked_demo: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class LiveClouds:
+    """The live foreground lifted and clustered (:func:`_live_clouds`): all that
+    :func:`_object_points` needs of the live capture beyond the keypoint solve.
+
+    Attributes
+    ----------
+    cloud : ObjectCloud
+        Clustered at ``config.part_m`` for a one-part demonstration object, else at
+        ``config.cluster_m`` (a domino line is one cluster).
+    fine : ObjectCloud or None
+        For an object of several parts, the same foreground clustered at ``config.part_m``
+        (:func:`_alike_parts`); None when it was not asked for.
+    """
+
+    cloud: ObjectCloud
+    fine: ObjectCloud | None = None
+
+
+def _live_clouds(obs_live, fg_live: Foreground, demo: DemoFeatures, config: EstimateConfig,
+                 fine: bool = False) -> LiveClouds:
+    """The live foreground ``fg_live`` lifted and clustered, at the part distance as well when
+    ``fine`` (:class:`LiveClouds`). Needs no keypoints: :func:`estimate_stages` runs it in a
+    worker thread during stages 2-4 (``config.threads``)."""
+    cloud = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    return LiveClouds(cloud, _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
+                      if fine else None)
+
+
+def _wants_fine(demo: DemoFeatures, config: EstimateConfig) -> bool:
+    """Whether :func:`_object_points` will likely need :attr:`LiveClouds.fine` (it does when
+    the demonstration's object of several parts has at least 10 points)."""
+    return demo.parts > 1 and config.shape_pick
+
+
 def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
-                   solve: KeypointSolve, config: EstimateConfig) -> ObjectPoints:
-    """The live foreground lifted and clustered, and the object picked on both sides."""
+                   solve: KeypointSolve, config: EstimateConfig,
+                   clouds: LiveClouds | Future | None = None) -> ObjectPoints:
+    """The live foreground lifted and clustered, and the object picked on both sides.
+
+    ``clouds`` is :func:`_live_clouds` of ``fg_live`` when the caller started it already (a
+    :class:`~concurrent.futures.Future` of one: waited for here, and the wait counted in
+    ``seconds["cloud"]``); computed here when None."""
     t0 = time.perf_counter()
-    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
+    if isinstance(clouds, Future):
+        clouds = clouds.result()
+    if clouds is None:
+        clouds = _live_clouds(obs_live, fg_live, demo, config)
+    cloud_live = clouds.cloud
     uv_in_live, uv_in_demo = solve.uv_inliers
     in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
     src = demo.cloud.p_W[in_demo]
     like = colour = None
     if config.shape_pick and len(src) >= 10:
-        like, colour = _shape(demo.cloud, in_demo), _colour(demo.cloud, in_demo, obs_demo.rgb)
+        like, colour = _look(demo, in_demo, obs_demo.rgb)
     picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
     if demo.parts > 1 and like is not None:
-        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
-                              obs_live.rgb, like[0], colour)
+        fine = clouds.fine
+        if fine is None:
+            fine = _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
+        picked = _alike_parts(picked, fine, obs_live.rgb, like[0], colour)
     dst = cloud_live.p_W[picked]
     if demo.parts == 1:
         dst = dst[_main_part(dst, src, config.part_m)]
     seconds = OrderedDict(cloud=time.perf_counter() - t0)
     return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)),
                         cloud_live, picked, in_demo)
+
+
+#: The estimate's worker pools by (process, workers), each started on first use: a forked
+#: child starts its own, threads not surviving a fork.
+_POOLS: dict = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The estimate's pool of ``workers`` threads (:attr:`EstimateConfig.threads` - 1)."""
+    key = (os.getpid(), workers)
+    with _POOLS_LOCK:
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="litebot-estimate")
+    return pool
 
 
 @dataclass(frozen=True)
@@ -1614,6 +1746,11 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     fg = _live_foreground(obs_live, config)
     if not fg:
         return EstimateStages(demo, **{**none, "foreground": fg}, estimate=_fail([fg], fg.message))
+    clouds = None
+    if config.use_icp and config.threads > 1:
+        # the live clouds need the foreground only: lifted in a worker during stages 2-4
+        clouds = _pool(config.threads - 1).submit(_live_clouds, obs_live, fg.foreground, demo,
+                                                  config, _wants_fine(demo, config))
     keypoints = _live_keypoints(obs_live, fg.foreground, demo, config)
     matched = _keypoint_matches(keypoints.features, demo, obs_live, obs_demo, fg.foreground, config)
     solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
@@ -1635,7 +1772,7 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
                                                              "keypoints", **kw))
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
-    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config)
+    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config, clouds)
     fitted = _icp_fit(points, solve, obs_live, obs_demo, config, demo.parts, prior)
     ctx = FitContext(points.src, fitted.dst, obs_live, obs_demo, fg.foreground, demo.foreground,
                      matched.matches)

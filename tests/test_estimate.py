@@ -149,6 +149,31 @@ def test_config_rejects_unknown_segmentation():
     with pytest.raises(ValueError, match="segmentation"):
         EstimateConfig(segmentation="sam")
 
+    with pytest.raises(ValueError, match="threads"):
+        EstimateConfig(threads=0)
+
+
+@pytest.mark.parametrize("name", ["mug", "domino"])
+def test_live_clouds_in_a_worker_give_the_same_stages(scenes, name):
+    """With ``threads=2`` the live clouds are lifted in a worker thread during stages 2-4: the
+    estimate, its counts and the object's points are those of ``threads=1``, stage by stage
+    (the domino line, of several parts, needs the part-distance cloud as well)."""
+    from litebot.estimate import estimate_stages
+
+    (obs_demo, obs_live), _ = scenes[name]
+    runs = {}
+    for threads in (1, 2):
+        config = EstimateConfig(threads=threads)
+        runs[threads] = estimate_stages(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
+    one, two = runs[1], runs[2]
+    assert np.array_equal(one.estimate.X_motion, two.estimate.X_motion)
+    assert one.estimate.decided == two.estimate.decided
+    assert one.estimate.counts == two.estimate.counts
+    assert list(one.estimate.seconds) == list(two.estimate.seconds)
+    assert np.array_equal(one.points.dst, two.points.dst)
+    assert np.array_equal(one.points.picked, two.points.picked)
+    assert np.array_equal(one.points.cloud_live.cells, two.points.cloud_live.cells)
+
 
 @pytest.fixture(scope="module")
 def scenes_1024():
@@ -570,3 +595,25 @@ def test_components_are_scipys_connected_components():
     assert n == n_ref > 3
     same = label[:, None] == label[None, :]
     assert np.array_equal(same, ref[:, None] == ref[None, :])
+
+
+def test_cells_are_joined_and_numbered_as_on_the_whole_image():
+    """:func:`_join_cells` dilates and labels only the occupied cells' box (grown by the
+    disc): the same labels, numbered alike, as OpenCV's dilation and labelling of the whole
+    grid, on random blobs and specks of grids up to 1024 cells a side."""
+    import cv2
+
+    from litebot.estimate import _bounds, _join_cells
+
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        h, w = rng.integers(8, 1024 if trial % 3 == 0 else 200, size=2)
+        coarse = np.zeros((h, w), np.uint8)
+        for _ in range(rng.integers(0, 12)):
+            y, x = rng.integers(0, h), rng.integers(0, w)
+            coarse[y:y + rng.integers(1, 60), x:x + rng.integers(1, 60)] = 1
+        coarse[rng.random((h, w)) < rng.choice([0.0, 0.001])] = 1
+        r = int(rng.integers(1, 10))
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        whole = cv2.connectedComponents(cv2.dilate(coarse, disc), connectivity=8)[1]
+        assert np.array_equal(_join_cells(coarse, r, _bounds(coarse > 0)), whole), trial
