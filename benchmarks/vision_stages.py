@@ -7,8 +7,8 @@ once (prepare_demo, not timed: it is done once per demonstration) and the live s
 markdown table, with the total of every stage after the render, then per object the matches
 after each stage and the errors of the estimated motion (translation of the object's origin;
 rotation raw and symmetry-aware), and a last line with the median and worst object's total per
-size against issue 4's target (30 ms at 512, 60 ms at 1024). Two untimed warm-up rounds
-precede the repeats.
+size against issue 4's target for the worst object (30 ms at 512, 60 ms at 1024) and issue 13's
+for the median over the objects (15 ms at 512). Two untimed warm-up rounds precede the repeats.
 
 The machine is shared and its speed drifts (up to twice over tens of minutes), so the run is
 framed by :func:`litebot.evaluate.speed_probe_ms`, the brute-force matching that issue 4 timed
@@ -34,8 +34,10 @@ from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # no
 from litebot.evaluate import REFERENCE_PROBE_MS, speed_probe_ms  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
-#: Issue 4's budget for every stage after the render, ms, per image size.
+#: Issue 4's budget for every stage after the render, ms, per image size: the worst object's.
 TARGET_MS = {512: 30.0, 1024: 60.0}
+#: Issue 13's: the median over the five objects, ms, per image size.
+MEDIAN_TARGET_MS = {512: 15.0}
 
 STAGES = ("foreground", "orb", "matching", "gms", "segmentation", "outlier", "lifting", "solve",
           "cloud", "icp", "free_space")
@@ -89,27 +91,29 @@ def main(argv=None) -> None:
     ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args(argv)
     probe = [speed_probe_ms()]
-    worst = {}
+    worst, median = {}, {}
     summary = []
     for size in args.sizes:
         rows = run(size, args.repeats, EstimateConfig(), args.warmup)
         print_tables(size, rows)
         totals = [1000 * med["total"] for _, med, _, _ in rows.values()]
-        worst[size] = max(totals)
-        summary.append(f"{np.median(totals):.1f} ms median, {max(totals):.1f} ms worst object "
-                       f"at {size}{_verdict(size, max(totals))}")
+        worst[size], median[size] = max(totals), float(np.median(totals))
+        summary.append(f"{median[size]:.1f} ms median{_verdict(size, median[size], MEDIAN_TARGET_MS)}, "
+                       f"{max(totals):.1f} ms worst object at {size}{_verdict(size, max(totals))}")
     probe.append(speed_probe_ms())
     ratio = float(np.mean(probe)) / REFERENCE_PROBE_MS
     print("\ntotal after render: " + "; ".join(summary))
     print(f"machine speed probe: {probe[0]:.0f} ms before, {probe[1]:.0f} ms after, against "
           f"{REFERENCE_PROBE_MS:.0f} ms when the targets were set: {ratio:.2f} times as slow")
-    print("worst object at that speed (measured / ratio): " + "; ".join(
-        f"{w / ratio:.1f} ms at {size}{_verdict(size, w / ratio)}" for size, w in worst.items()))
+    print("at that speed (measured / ratio): " + "; ".join(
+        f"{median[size] / ratio:.1f} ms median{_verdict(size, median[size] / ratio, MEDIAN_TARGET_MS)}, "
+        f"{w / ratio:.1f} ms worst object at {size}{_verdict(size, w / ratio)}"
+        for size, w in worst.items()))
 
 
-def _verdict(size: int, worst_ms: float) -> str:
-    target = TARGET_MS.get(size)
-    return "" if target is None else f" (target {target:.0f}: {'met' if worst_ms <= target else 'not met'})"
+def _verdict(size: int, ms: float, targets: dict = TARGET_MS) -> str:
+    target = targets.get(size)
+    return "" if target is None else f" (target {target:.0f}: {'met' if ms <= target else 'not met'})"
 
 
 if __name__ == "__main__":

@@ -247,10 +247,13 @@ class EstimateConfig:
         clustered (:func:`_live_clouds`) in a worker thread while the keypoints are detected,
         matched and solved (stages 2-4, which need none of it; ORB and the matching's large
         array operations release the GIL), and ``seconds["cloud"]`` counts the wait for it
-        plus the object's picking. 1 runs every stage in turn in the caller's thread. The
-        results are the same. It saves the lifting's time (about 1 ms at 512 px) only while
-        a second core is idle; on a machine whose cores are all busy the two settings measured
-        alike.
+        plus the object's picking. 1 (the default) runs every stage in turn in the caller's
+        thread. The results are the same, but 2 measured slower here: on two idle cores
+        (``benchmarks/vision_stages.py --sizes 512``, alternating with the code before the
+        option) the median over the five objects took 25.3-25.7 ms with 2 against 22.7-24.5 ms
+        before, and 19.4-21.5 ms with 1 against 24.0-24.1 ms. With 2, every stage the worker
+        overlaps ran slower (ORB 6.8 against 4.6 ms on the mug): each time OpenCV hands back to
+        Python the caller's thread waits for the GIL the worker's Python holds.
     """
 
     method: str = "orb"
@@ -306,7 +309,7 @@ class EstimateConfig:
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     min_depth_m: float | None = None
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
     def __post_init__(self):
         if self.segmentation not in SEGMENTATION_SOURCES:
