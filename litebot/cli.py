@@ -340,7 +340,7 @@ def add_eval_parser(subparsers):
     p.add_argument("--table", default=None, choices=("wood", "grey"),
                    help="the table's look in every trial (default: the corpus's, else wood)")
     p.add_argument("--set", type=_override, action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a Config field for every run (estimate.<field> for EstimateConfig, align.<field> for AlignConfig)")
+                   help="override a Config setting for every run, dotted (image_size, align.threshold_mm, estimate.gms.threshold_factor)")
     p.add_argument("--out", required=True, help="output folder")
     _add_plugin_option(p)
     p.set_defaults(func=cmd_eval)
@@ -374,12 +374,14 @@ def cmd_eval(args) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from .settings import SettingError
+
     try:
         from .scenes import use_plugin
         for plugin in getattr(args, "plugin", None) or []:
             use_plugin(plugin)
         return args.func(args)
-    except (ValueError, RuntimeError) as e:  # our named errors derive from these
+    except (ValueError, RuntimeError, SettingError) as e:  # our named errors derive from these
         print(f"litebot: {type(e).__name__}: {e}", file=sys.stderr)
         return 2
 

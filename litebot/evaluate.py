@@ -48,6 +48,7 @@ from . import __version__
 from .jsonio import to_jsonable
 from .metrics import OBJECT_SYMMETRY, pose_error
 from .scenes import Suite, Trial, load_suite, registered_scenes, task_names, task_objects
+from .settings import with_setting
 from .sim import SIMULATORS
 from .sim.perturb import Perturbation
 from .resources import RssSampler as _RssSampler
@@ -163,22 +164,27 @@ def check_runs(runs: Sequence[RunSpec]) -> None:
 
 
 def make_config(run: RunSpec):
-    """The ``litebot.bot.Config`` of a run."""
-    bot = _bot()
-    config = bot.preset(run.preset)
-    top = {k: v for k, v in run.overrides.items() if not k.startswith(("estimate.", "align."))}
-    est = {k.split(".", 1)[1]: v for k, v in run.overrides.items() if k.startswith("estimate.")}
-    loop = {k.split(".", 1)[1]: v for k, v in run.overrides.items() if k.startswith("align.")}
-    if top:
-        config = replace(config, **top)
-    if loop:
-        config = replace(config, align=replace(config.align, **loop))
-    estimate = config.estimate
+    """The ``litebot.bot.Config`` of a run: its preset, its method, then its overrides.
+
+    Each override is a dotted setting (:func:`litebot.settings.with_setting`): ``"image_size"``,
+    ``"align.threshold_mm"``, ``"estimate.gms.threshold_factor"``. The ``estimate.`` ones apply
+    after ``run.method`` has set the estimate's detector.
+
+    Raises
+    ------
+    litebot.settings.SettingError
+        A :class:`KeyError`, for an override naming no setting, with the fields there are.
+    """
+    config = _bot().preset(run.preset)
+    later = {k: v for k, v in run.overrides.items() if k.startswith("estimate.")}
+    for name, value in run.overrides.items():
+        if name not in later:
+            config = with_setting(config, name, value)
     if run.method is not None:
-        estimate = with_method(estimate, run.method)
-    if est:
-        estimate = replace(estimate, **est)
-    return replace(config, estimate=estimate)
+        config = replace(config, estimate=with_method(config.estimate, run.method))
+    for name, value in later.items():
+        config = with_setting(config, name, value)
+    return config
 
 
 def config_json(config) -> dict:

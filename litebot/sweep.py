@@ -24,6 +24,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Dict, List, Optional, Sequence
 
+from .settings import setting_value, with_setting
+
 __all__ = ["SweepRow", "with_setting", "setting_value", "sweep_settings"]
 
 
@@ -73,57 +75,6 @@ class SweepRow:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
-
-
-def _replace(obj, parts: Sequence[str], value):
-    head, rest = parts[0], parts[1:]
-    if isinstance(obj, dict):
-        if head not in obj:
-            raise KeyError(f"no key {head!r}; known: {sorted(obj)}")
-        return {**obj, head: _replace(obj[head], rest, value) if rest else value}
-    if not dataclasses.is_dataclass(obj) or head not in {f.name for f in dataclasses.fields(obj)}:
-        known = sorted(f.name for f in dataclasses.fields(obj)) if dataclasses.is_dataclass(obj) else []
-        raise KeyError(f"no field {head!r} in {type(obj).__name__}; known: {known}")
-    inner = getattr(obj, head)
-    return dataclasses.replace(obj, **{head: _replace(inner, rest, value) if rest else value})
-
-
-def with_setting(config, name: str, value):
-    """``config`` with the setting at the dotted ``name`` replaced by ``value``.
-
-    Dots reach into nested dataclasses and dicts: ``"align.threshold_mm"`` is
-    ``config.align.threshold_mm``, ``"estimate.gms.threshold_factor"`` the GMS parameter
-    ``config.estimate.gms["threshold_factor"]``.
-
-    Raises
-    ------
-    KeyError
-        For a name that does not exist, naming the fields that do.
-
-    Examples
-    --------
-    >>> from litebot.bot import Config
-    >>> with_setting(Config(), "estimate.gms.threshold_factor", 3.0).estimate.gms["threshold_factor"]
-    3.0
-    """
-    return _replace(config, name.split("."), value)
-
-
-def setting_value(config, name: str):
-    """The value of the setting at the dotted ``name`` (see :func:`with_setting`).
-
-    Raises
-    ------
-    KeyError
-        For a name that does not exist.
-    """
-    obj = config
-    for part in name.split("."):
-        try:
-            obj = obj[part] if isinstance(obj, dict) else getattr(obj, part)
-        except (KeyError, AttributeError):
-            raise KeyError(f"no setting {name!r}: {type(obj).__name__} has no {part!r}") from None
-    return obj
 
 
 def _default_world(trial, config):

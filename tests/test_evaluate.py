@@ -195,6 +195,15 @@ def test_bad_inputs_fail_before_anything_runs(tmp_path):
     assert main(["eval", "--suite", SUITE, "--preset", "fast", "--out", str(tmp_path / "d")]) == 2
 
 
+def test_an_unknown_setting_is_named_before_anything_runs(tmp_path, capsys):
+    from litebot.cli import main
+
+    assert main(["eval", "--suite", SUITE, "--set", "align.nope=1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "SettingError: no field 'nope' in AlignConfig; known: [" in err and "'threshold_mm'" in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_methods_modify_the_preset(tmp_path):
     config = evaluate.make_config(evaluate.RunSpec("thesis", "sift+filter"))
     assert (config.estimate.method, config.estimate.use_gms, config.estimate.use_outlier_filter) == ("sift", False, True)
@@ -208,8 +217,11 @@ def test_overrides_reach_the_config_the_estimate_and_the_loop():
     assert (config.image_size, config.estimate.n_yaw, config.align.threshold_mm) == (256, 6, 3.5)
     default = evaluate.make_config(evaluate.RunSpec("default"))
     assert default.align.threshold_mm == 2.0 and default.estimate.n_yaw != 6
-    with pytest.raises(TypeError):
+    with pytest.raises(KeyError, match="no field 'no_such_field' in AlignConfig; known: .*'threshold_mm'"):
         evaluate.make_config(evaluate.RunSpec("default", None, {"align.no_such_field": 1}))
+    # deeper than one level, as a sweep's settings, and after the method has set the detector
+    deep = evaluate.make_config(evaluate.RunSpec("default", "sift", {"estimate.gms.threshold_factor": 2.5}))
+    assert deep.estimate.gms["threshold_factor"] == 2.5 and deep.estimate.method == "sift"
 
 
 def test_fell_off_the_table_is_reported_not_counted(tmp_path, poses):

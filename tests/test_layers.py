@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "litebot"
 
 MATHS = {"rotations", "camera", "kabsch", "icp", "metrics", "noise", "resources", "jsonio",
-         "tutorial"}  # tutorial: the notebooks' fast flag and references, no imports of ours
+         "tutorial", "settings"}  # tutorial: the notebooks' fast flag and references, no imports of ours
 PIPELINE = {"robot", "keypoints", "matching", "foreground", "lifting", "estimate", "align",
             "transfer", "retrieval", "vit", "stages", "bot"}
 DATA = {"demo", "scenes", "record"}
