@@ -1,6 +1,9 @@
 """Exact correspondences from the simulator (litebot.sim.groundtruth) for the five objects of
 thesis Table 4.1: enough of them, visible, and solved exactly by Algorithm 1."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -95,3 +98,25 @@ def test_count_and_grid_sampling(pairs):
 
 def test_domino_uses_every_domino(gts):
     assert len(set(gts["domino"].body)) >= 5
+
+
+def test_a_trial_captured_from_its_demonstrations_start_pose_with_the_true_motion():
+    from litebot.demo import load
+    from litebot.scenes import load_suite
+    from litebot.sim.groundtruth import capture_trial, demo_object_pose
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    demo = load(data / "demos" / "mug", segmentation=False)
+    trial = {t.id: t for t in load_suite(data / "suites" / "thesis.json").trials}["mug-1"]
+    cap = capture_trial(trial, demo)
+    assert cap.live.rgb.shape == demo.context.rgb.shape
+    assert np.allclose(cap.live.X_WC, demo.context.X_WC, atol=1e-4)  # its view, to the arm's 0.01 mm
+    # Table 4.1's mug: 5 cm along y and -30 degrees about z (as this package sets it)
+    assert np.allclose(cap.X_WO_live[:2, 3] - cap.X_WO_demo[:2, 3], [0.0, 0.05], atol=0.005)
+    yaw = np.degrees(np.arctan2(cap.X_motion[1, 0], cap.X_motion[0, 0]))
+    assert abs(yaw + 30) < 1.0
+    assert np.allclose(cap.X_motion @ cap.X_WO_demo, cap.X_WO_live)
+    assert np.array_equal(demo_object_pose(demo), cap.X_WO_demo)  # remembered, same pose
+    no_scene = dataclasses.replace(demo, meta=dataclasses.replace(demo.meta, extra={}))
+    with pytest.raises(KeyError, match="records no scene"):
+        demo_object_pose(no_scene)

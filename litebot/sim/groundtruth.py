@@ -276,3 +276,102 @@ def ground_truth(name: str, n: int = 200, image_size=256, renderer: str = "auto"
 def ground_truth_all(names: Sequence[str] = OBJECT_NAMES, **kwargs) -> Dict[str, Correspondences]:
     """:func:`ground_truth` for each object, keyed by name."""
     return {name: ground_truth(name, **kwargs) for name in names}
+
+
+@dataclass(frozen=True)
+class TrialCapture:
+    """A trial's live capture taken from its demonstration's start pose, and the object's true
+    motion (:func:`capture_trial`): what an estimate of that capture should find.
+
+    Attributes
+    ----------
+    trial_id : str
+    live : Observation
+        The wrist camera's capture at the demonstration's context pose ``X_WE``, at the
+        demonstration context's image size.
+    X_WO_demo, X_WO_live : ndarray of shape (4, 4)
+        The object's true pose in the demonstration's scene (as it settled when recorded) and in
+        the trial's, world frame, metres.
+    """
+
+    trial_id: str
+    live: Observation
+    X_WO_demo: np.ndarray
+    X_WO_live: np.ndarray
+
+    @property
+    def X_motion(self) -> np.ndarray:
+        """The true motion ``X_WO_live X_WO_demo^-1``, shape (4, 4): what
+        :func:`litebot.estimate.estimate_motion` estimates."""
+        return self.X_WO_live @ np.linalg.inv(self.X_WO_demo)
+
+    @property
+    def p_WO_demo(self) -> np.ndarray:
+        """The demonstration object's origin, shape (3,), metres (where a motion is read)."""
+        return self.X_WO_demo[:3, 3].copy()
+
+
+def _scene_key(trial: dict) -> str:
+    import json
+
+    return json.dumps(trial, sort_keys=True)
+
+
+_DEMO_POSES: Dict[tuple, np.ndarray] = {}
+
+
+def demo_object_pose(demo, name: Optional[str] = None) -> np.ndarray:
+    """True pose ``X_WO`` (4, 4) of the object ``name`` (the task's first, by default) in the
+    scene ``demo`` was recorded in (its ``meta.extra["trial"]``), built once per scene and
+    object in this process and remembered.
+
+    Raises
+    ------
+    KeyError
+        For a demonstration whose meta records no scene (``litebot record`` writes it).
+    """
+    from ..scenes import task_objects
+    from .world import World
+
+    scene = demo.meta.extra.get("trial") if demo.meta.extra else None
+    if scene is None:
+        raise KeyError(f"demonstration {demo.name!r} records no scene in meta.extra['trial']; "
+                       "record it again with litebot record (or data/record_demos.py)")
+    name = name or task_objects(demo.task)[0]
+    key = (_scene_key(scene), name)
+    if key not in _DEMO_POSES:
+        with World.from_trial(parse_trial(scene), image_size=16, renderer="tiny") as world:
+            _DEMO_POSES[key] = world.object_pose(name)
+    return _DEMO_POSES[key].copy()
+
+
+def capture_trial(trial, demo, renderer: str = "auto") -> TrialCapture:
+    """The wrist capture of ``trial``'s scene from ``demo``'s context pose, with the true motion
+    of the task's (first) object from the demonstration's scene to the trial's.
+
+    This is the capture LiteBot's first alignment iteration sees when it starts where the
+    demonstration did (thesis 3.9), taken without moving the arm (``teleport``) since only the
+    view matters. Notebook 07 estimates on such captures and compares with the truth.
+
+    Parameters
+    ----------
+    trial : litebot.scenes.Trial
+    demo : litebot.demo.Demo
+        The trial's demonstration (its context gives the pose and the image size).
+    renderer : str
+        As :class:`~litebot.sim.world.World`'s.
+
+    Returns
+    -------
+    TrialCapture
+    """
+    from ..scenes import task_objects
+    from .world import World
+
+    name = task_objects(trial.task)[0]
+    X_WO_demo = demo_object_pose(demo, name)
+    with World.from_trial(trial, image_size=demo.context.rgb.shape[0], renderer=renderer) as world:
+        world.move_to(demo.context.X_WE, teleport=True)
+        live = world.capture()
+        X_WO_live = world.object_pose(name)
+    return TrialCapture(trial.id, live, X_WO_demo, X_WO_live)
