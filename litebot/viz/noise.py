@@ -12,17 +12,14 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
+from . import bare_figure
+
 OBJECT_COLOURS = {"lego": "tab:red", "mug": "tab:blue", "ball": "tab:cyan", "jenga": "tab:orange",
                   "domino": "tab:green"}
 
 
 def _figure(figsize):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig
+    return bare_figure(figsize)
 
 
 def _curves(curves) -> list:

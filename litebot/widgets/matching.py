@@ -16,7 +16,7 @@ import numpy as np
 
 from litebot.keypoints import detect
 from litebot.matching import brute_force, gms, outlier_filter, segmentation_filter
-from litebot.viz import figure_png
+from litebot.viz import bare_figure, figure_png
 from litebot.widgets._panel import wire
 
 
@@ -32,13 +32,7 @@ def _render(figure):
 
 
 def _figure(size, rows=1, cols=1, **kwargs):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    # A bare Figure, not pyplot: it never shows itself in the notebook and leaves no global state.
-    figure = Figure(figsize=size)
-    FigureCanvasAgg(figure)
-    return figure, figure.subplots(rows, cols, **kwargs)
+    return bare_figure(size, rows, cols, **kwargs)
 
 
 class _Cache(OrderedDict):

@@ -13,7 +13,7 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from ..viz import figure_png as _render
+from ..viz import bare_figure, figure_png as _render
 from ._panel import wire
 
 #: the options the panel turns: name -> (min, max, step)
@@ -82,7 +82,6 @@ def retrieval_panel(corpus, views: Dict[str, object], truth: Optional[Dict[str, 
         ``rerank_weight`` and ``top_k`` are disabled while ``rerank`` is unticked.
     """
     import ipywidgets as w
-    import matplotlib.pyplot as plt
 
     from ..retrieval import RetrievalOptions, retrieve
     from ..viz.retrieval import draw_scores
@@ -109,13 +108,12 @@ def retrieval_panel(corpus, views: Dict[str, object], truth: Optional[Dict[str, 
         opts = replace(options, near_m=c["near_m"], appearance_power=c["appearance_power"],
                        rerank=c["rerank"], rerank_weight=c["rerank_weight"], top_k=c["top_k"])
         ranking = retrieve(corpus, views[c["view"]], "classical", opts)
-        fig, ax = plt.subplots(figsize=(5.0, 0.6 + 0.35 * len(names)))
+        fig, ax = bare_figure((5.0, 0.6 + 0.35 * len(names)), 1)
         draw_scores(ax, ranking, names, opts.rerank_weight if opts.rerank else 0.0,
                     truth.get(c["view"]))
         fig.tight_layout()
         state.view, state.options, state.ranking = c["view"], opts, ranking
         state.png = _render(fig, dpi=72)
-        plt.close(fig)
         image.value = state.png
         right = truth.get(c["view"])
         verdict = "" if right is None else (" (right)" if ranking.best == right

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..viz import figure_png as _render
+from ..viz import bare_figure, figure_png as _render
 from ._panel import wire
 
 
@@ -46,7 +46,6 @@ def stage_panel(demo, keyframe: int = 0):
         With ``.slider`` (the keyframe) and ``.state`` (:class:`StagePanelState`).
     """
     import ipywidgets as w
-    import matplotlib.pyplot as plt
 
     from ..viz.stages import draw_stage_context, keyframe_in_stage
 
@@ -57,11 +56,10 @@ def stage_panel(demo, keyframe: int = 0):
 
     def update(_=None):
         at = keyframe_in_stage(demo, slider.value)
-        fig, ax = plt.subplots(figsize=(3.6, 3.6))
+        fig, ax = bare_figure((3.6, 3.6), 1)
         draw_stage_context(ax, demo, at.stage, at)
         fig.tight_layout()
         state.at, state.png = at, _render(fig, dpi=72)
-        plt.close(fig)
         image.value, text.value = state.png, at.describe()
 
     return wire({"keyframe": slider}, update, w.VBox([slider, text, image]), slider=slider,
