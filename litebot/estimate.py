@@ -40,11 +40,8 @@ demonstration by :func:`prepare_demo`.
 
 from __future__ import annotations
 
-import os
-import threading
 import time
 from collections import OrderedDict
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -242,18 +239,6 @@ class EstimateConfig:
         None keeps every pixel.
     seed : int
         Seed of every random subsample (RANSAC, ICP, plane fit).
-    threads : int
-        Threads one estimate may use. With 2 or more, the live foreground is lifted and
-        clustered (:func:`_live_clouds`) in a worker thread while the keypoints are detected,
-        matched and solved (stages 2-4, which need none of it; ORB and the matching's large
-        array operations release the GIL), and ``seconds["cloud"]`` counts the wait for it
-        plus the object's picking. 1 (the default) runs every stage in turn in the caller's
-        thread. The results are the same, but 2 measured slower here: on two idle cores
-        (``benchmarks/vision_stages.py --sizes 512``, alternating with the code before the
-        option) the median over the five objects took 25.3-25.7 ms with 2 against 22.7-24.5 ms
-        before, and 19.4-21.5 ms with 1 against 24.0-24.1 ms. With 2, every stage the worker
-        overlaps ran slower (ORB 6.8 against 4.6 ms on the mug): each time OpenCV hands back to
-        Python the caller's thread waits for the GIL the worker's Python holds.
     """
 
     method: str = "orb"
@@ -309,14 +294,11 @@ class EstimateConfig:
     slide_evidence: tuple = (0.1, 0.5, 0.3)
     min_depth_m: float | None = None
     seed: int = 0
-    threads: int = 1
 
     def __post_init__(self):
         if self.segmentation not in SEGMENTATION_SOURCES:
             raise ValueError(f"segmentation must be one of {SEGMENTATION_SOURCES}, "
                              f"got {self.segmentation!r}")
-        if self.threads < 1:
-            raise ValueError(f"threads must be at least 1 (1: every stage in turn), got {self.threads}")
 
     @property
     def needs_foreground(self) -> bool:
@@ -429,9 +411,7 @@ class MotionEstimate:
     counts : OrderedDict of str -> int
         Keypoints and matches after each stage, lifted pairs, inliers, cloud sizes.
     seconds : OrderedDict of str -> float
-        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``),
-        in the caller's thread: with ``config.threads > 1``, ``"cloud"`` counts the wait for
-        the live clouds lifted in a worker meanwhile, not their lifting.
+        Wall time of each stage run here (the demonstration's side is in ``demo.seconds``).
     n_inliers : int
         Keypoint inliers of the solve.
     inlier_share : float
@@ -1380,9 +1360,7 @@ class ObjectPoints:
     dst : ndarray of shape (M, 3)
         The live capture's, metres.
     seconds : OrderedDict of str -> float
-        ``"cloud"``, seconds: lifting and clustering the live foreground and picking the
-        object; with ``config.threads > 1`` the lifting ran in a worker during stages 2-4, and
-        only the wait for it (if any) and the picking count here.
+        ``"cloud"``, seconds.
     counts : OrderedDict of str -> int
         ``"points_demo"``, ``"points_live"``.
     cloud_live : ObjectCloud or None
@@ -1403,55 +1381,11 @@ class ObjectPoints:
     picked_demo: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
-class LiveClouds:
-    """The live foreground lifted and clustered (:func:`_live_clouds`): all that
-    :func:`_object_points` needs of the live capture beyond the keypoint solve.
-
-    Attributes
-    ----------
-    cloud : ObjectCloud
-        Clustered at ``config.part_m`` for a one-part demonstration object, else at
-        ``config.cluster_m`` (a domino line is one cluster).
-    fine : ObjectCloud or None
-        For an object of several parts, the same foreground clustered at ``config.part_m``
-        (:func:`_alike_parts`); None when it was not asked for.
-    """
-
-    cloud: ObjectCloud
-    fine: ObjectCloud | None = None
-
-
-def _live_clouds(obs_live, fg_live: Foreground, demo: DemoFeatures, config: EstimateConfig,
-                 fine: bool = False) -> LiveClouds:
-    """The live foreground ``fg_live`` lifted and clustered, at the part distance as well when
-    ``fine`` (:class:`LiveClouds`). Needs no keypoints: :func:`estimate_stages` runs it in a
-    worker thread during stages 2-4 (``config.threads``)."""
-    cloud = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
-    return LiveClouds(cloud, _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
-                      if fine else None)
-
-
-def _wants_fine(demo: DemoFeatures, config: EstimateConfig) -> bool:
-    """Whether :func:`_object_points` will likely need :attr:`LiveClouds.fine` (it does when
-    the demonstration's object of several parts has at least 10 points)."""
-    return demo.parts > 1 and config.shape_pick
-
-
 def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
-                   solve: KeypointSolve, config: EstimateConfig,
-                   clouds: LiveClouds | Future | None = None) -> ObjectPoints:
-    """The live foreground lifted and clustered, and the object picked on both sides.
-
-    ``clouds`` is :func:`_live_clouds` of ``fg_live`` when the caller started it already (a
-    :class:`~concurrent.futures.Future` of one: waited for here, and the wait counted in
-    ``seconds["cloud"]``); computed here when None."""
+                   solve: KeypointSolve, config: EstimateConfig) -> ObjectPoints:
+    """The live foreground lifted and clustered, and the object picked on both sides."""
     t0 = time.perf_counter()
-    if isinstance(clouds, Future):
-        clouds = clouds.result()
-    if clouds is None:
-        clouds = _live_clouds(obs_live, fg_live, demo, config)
-    cloud_live = clouds.cloud
+    cloud_live = _cloud(obs_live, fg_live, config, cluster_m=config.part_m if demo.parts == 1 else None)
     uv_in_live, uv_in_demo = solve.uv_inliers
     in_demo = _pick_object(demo.cloud, uv_in_demo, obs_demo.depth.shape)
     src = demo.cloud.p_W[in_demo]
@@ -1460,32 +1394,14 @@ def _object_points(obs_live, obs_demo, fg_live: Foreground, demo: DemoFeatures,
         like, colour = _look(demo, in_demo, obs_demo.rgb)
     picked = _pick_object(cloud_live, uv_in_live, obs_live.depth.shape, like, colour, obs_live.rgb)
     if demo.parts > 1 and like is not None:
-        fine = clouds.fine
-        if fine is None:
-            fine = _cloud(obs_live, fg_live, config, cluster_m=config.part_m)
-        picked = _alike_parts(picked, fine, obs_live.rgb, like[0], colour)
+        picked = _alike_parts(picked, _cloud(obs_live, fg_live, config, cluster_m=config.part_m),
+                              obs_live.rgb, like[0], colour)
     dst = cloud_live.p_W[picked]
     if demo.parts == 1:
         dst = dst[_main_part(dst, src, config.part_m)]
     seconds = OrderedDict(cloud=time.perf_counter() - t0)
     return ObjectPoints(src, dst, seconds, OrderedDict(points_demo=len(src), points_live=len(dst)),
                         cloud_live, picked, in_demo)
-
-
-#: The estimate's worker pools by (process, workers), each started on first use: a forked
-#: child starts its own, threads not surviving a fork.
-_POOLS: dict = {}
-_POOLS_LOCK = threading.Lock()
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """The estimate's pool of ``workers`` threads (:attr:`EstimateConfig.threads` - 1)."""
-    key = (os.getpid(), workers)
-    with _POOLS_LOCK:
-        pool = _POOLS.get(key)
-        if pool is None:
-            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="litebot-estimate")
-    return pool
 
 
 @dataclass(frozen=True)
@@ -1749,11 +1665,6 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
     fg = _live_foreground(obs_live, config)
     if not fg:
         return EstimateStages(demo, **{**none, "foreground": fg}, estimate=_fail([fg], fg.message))
-    clouds = None
-    if config.use_icp and config.threads > 1:
-        # the live clouds need the foreground only: lifted in a worker during stages 2-4
-        clouds = _pool(config.threads - 1).submit(_live_clouds, obs_live, fg.foreground, demo,
-                                                  config, _wants_fine(demo, config))
     keypoints = _live_keypoints(obs_live, fg.foreground, demo, config)
     matched = _keypoint_matches(keypoints.features, demo, obs_live, obs_demo, fg.foreground, config)
     solve = _keypoint_solve(matched.matches, obs_live, obs_demo, config)
@@ -1775,7 +1686,7 @@ def estimate_stages(obs_demo, obs_live, config: EstimateConfig = EstimateConfig(
                                                              "keypoints", **kw))
 
     # Geometric refinement (beyond the thesis): ICP of the demo object's points onto the live one's.
-    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config, clouds)
+    points = _object_points(obs_live, obs_demo, fg.foreground, demo, solve, config)
     fitted = _icp_fit(points, solve, obs_live, obs_demo, config, demo.parts, prior)
     ctx = FitContext(points.src, fitted.dst, obs_live, obs_demo, fg.foreground, demo.foreground,
                      matched.matches)

@@ -172,7 +172,8 @@ def foreground_from_depth(depth: np.ndarray, K: np.ndarray, far: float = 10.0,
     height = np.add.outer(b * n32[1] + n32[2], a * n32[0])             # ray . normal, (H, W)
     height *= depth
     height += np.float32(offset)
-    np.copyto(height, np.float32(np.nan), where=np.logical_not(valid, out=valid))
+    invalid = np.logical_not(valid, out=valid)  # valid is not needed again: inverted in place
+    np.copyto(height, np.float32(np.nan), where=invalid)
     with np.errstate(invalid="ignore"):
         # |h| < d as -d < h < d: the same test (the bound rounds alike either sign) without
         # a full-size float array for |h|

@@ -486,6 +486,12 @@ class OutlierResult:
     def n_removed(self) -> int:
         return int(len(self.mask) - self.mask.sum())
 
+    @property
+    def max_removed(self) -> int:
+        """How many matches a split may remove at ``max_share``: the filter takes a split only
+        where ``removed <= max_share * n``, i.e. at most ``floor(max_share * n)``."""
+        return int(np.floor(self.max_share * len(self.mask)))
+
 
 def outlier_filter(uv_live: np.ndarray, uv_demo: np.ndarray, threshold: float = 0.05,
                    max_share: float = 0.3) -> OutlierResult:

@@ -13,12 +13,7 @@ PY=${PY:-.venv/bin/python}
 export LITEBOT_FAST=1
 
 in_browser=0
-"$PY" - <<'PY' 2>/dev/null && in_browser=1
-import os, shutil, sys
-import playwright  # noqa: F401
-names = (os.environ.get("LITEBOT_CHROMIUM"), "chromium", "chromium-browser", "google-chrome")
-sys.exit(not any(shutil.which(n) for n in names if n))
-PY
+"$PY" tests/test_browser.py 2>/dev/null && in_browser=1  # Playwright and a Chromium are there
 export LITEBOT_NOTEBOOKS_IN_BROWSER=$in_browser
 
 if [ "$in_browser" = 1 ]; then

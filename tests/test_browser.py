@@ -595,3 +595,7 @@ def test_book_in_browser(browser, lab, tmp_path):
             page.screenshot(path=str(ARTIFACTS / "browser_book.png"))
         finally:
             context.close()
+
+
+if __name__ == "__main__":  # scripts/test.sh asks whether this test can run here: exit 0 if so
+    sys.exit(0 if sync_playwright is not None and _chromium() else 1)

@@ -149,31 +149,6 @@ def test_config_rejects_unknown_segmentation():
     with pytest.raises(ValueError, match="segmentation"):
         EstimateConfig(segmentation="sam")
 
-    with pytest.raises(ValueError, match="threads"):
-        EstimateConfig(threads=0)
-
-
-@pytest.mark.parametrize("name", ["mug", "domino"])
-def test_live_clouds_in_a_worker_give_the_same_stages(scenes, name):
-    """With ``threads=2`` the live clouds are lifted in a worker thread during stages 2-4: the
-    estimate, its counts and the object's points are those of ``threads=1``, stage by stage
-    (the domino line, of several parts, needs the part-distance cloud as well)."""
-    from litebot.estimate import estimate_stages
-
-    (obs_demo, obs_live), _ = scenes[name]
-    runs = {}
-    for threads in (1, 2):
-        config = EstimateConfig(threads=threads)
-        runs[threads] = estimate_stages(obs_demo, obs_live, config, prepare_demo(obs_demo, config))
-    one, two = runs[1], runs[2]
-    assert np.array_equal(one.estimate.X_motion, two.estimate.X_motion)
-    assert one.estimate.decided == two.estimate.decided
-    assert one.estimate.counts == two.estimate.counts
-    assert list(one.estimate.seconds) == list(two.estimate.seconds)
-    assert np.array_equal(one.points.dst, two.points.dst)
-    assert np.array_equal(one.points.picked, two.points.picked)
-    assert np.array_equal(one.points.cloud_live.cells, two.points.cloud_live.cells)
-
 
 @pytest.fixture(scope="module")
 def scenes_1024():

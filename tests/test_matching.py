@@ -328,3 +328,18 @@ def test_stage_that_removes_everything_is_falsy(rotated):
     assert not m2 and "nothing" in m2.message and m2.counts["nothing"] == 0
     with pytest.raises(ShapeError):
         m.with_stage("bad", np.ones(3, bool))
+
+
+def test_the_outlier_filters_cap_is_the_share_it_applies():
+    """``OutlierResult.max_removed`` is the most a taken split removes: floor(max_share * n),
+    with no rounding up where ``max_share * n`` falls just below a whole number."""
+    from litebot.matching import outlier_filter
+
+    rng = np.random.default_rng(3)
+    for n, share in [(10, 0.3), (100, 0.29), (7, 0.5), (40, 0.0)]:
+        uv_live = rng.uniform(0, 100, (n, 2))
+        uv_demo = uv_live + [5.0, 0.0]
+        uv_demo[: n // 2] += rng.normal(0, 20, (n // 2, 2))  # half of them anywhere
+        result = outlier_filter(uv_live, uv_demo, threshold=1e-3, max_share=share)
+        assert result.max_removed == int(np.floor(share * n))
+        assert result.n_removed <= result.max_removed

@@ -18,6 +18,7 @@ only the evaluation and the noise study use it.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, replace
 from typing import Dict, Optional, Sequence
 
@@ -312,8 +313,6 @@ class TrialCapture:
 
 
 def _scene_key(trial: dict) -> str:
-    import json
-
     return json.dumps(trial, sort_keys=True)
 
 

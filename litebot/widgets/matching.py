@@ -319,12 +319,6 @@ def segmentation_maps(obs_live, obs_demo, source):
     raise ValueError(f"source must be 'simulator' or 'depth', got {source!r}")
 
 
-def _cap(result, max_share: float) -> int:
-    """How many matches the outlier filter may remove at ``max_share``: a split is taken only
-    where it removes at most that share (:func:`litebot.matching.outlier_filter`)."""
-    return int(np.floor(max_share * len(result.mask) + 1e-9))
-
-
 def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params=None):
     """The outlier filter's sliders, its curves, and the segmentation filter (thesis 3.7.2, 5.2).
 
@@ -398,7 +392,7 @@ def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params
         image_widget.value = png
         readout.value = (" &rarr; ".join(f"{k}: <b>{v}</b>" for k, v in matches.counts.items())
                          + f"<br>outlier filter: {len(result.spikes)} spikes, "
-                         f"{result.n_removed} removed, at most {_cap(result, c['max_share'])} "
+                         f"{result.n_removed} removed, at most {result.max_removed} "
                          f"of {len(result.mask)} may be (max share)")
         state.matches, state.outlier, state.png = matches, result, png
 
