@@ -21,20 +21,21 @@ def test_current_and_peak_resident_set_and_the_fallback_without_proc(monkeypatch
 
 
 def test_the_sampler_sees_a_block_grow():
-    import gc
+    import mmap
 
     import numpy as np
 
-    # Garbage an earlier test left (arrays in reference cycles) could otherwise be freed inside
-    # the block, by a collection the allocation triggers, as the 64 MiB come: the likely cause
-    # of one full run's failure, where the resident set stood level (873.68 MiB before and at
-    # the peak). The test passed alone and after the tests before it.
-    gc.collect()
-    gc.disable()
+    # The 64 MiB come straight from the kernel, as a fresh anonymous mapping whose pages become
+    # resident as they are written. Not np.ones: once glibc has raised its mmap threshold (to the
+    # size of a freed mapped block, up to 32 MiB), arrays of that size live in its heap, and
+    # neighbours freed together leave a hole whose pages stay resident; malloc serves 64 MiB from
+    # such a hole and the resident set stays level. Seen twice in full runs (873.68 and 919.89 MiB
+    # before and at the peak), never alone; reproduced with three freed 30 MiB arrays (+0.3 MiB).
+    size = 64 << 20
+    region = mmap.mmap(-1, size)
     try:
         with resources.RssSampler(period_s=0.001) as rss:
-            block = np.ones(64 << 20, np.uint8)  # 64 MiB, touched
-            block.sum()
+            np.frombuffer(region, np.uint8)[:] = 1  # every page touched
     finally:
-        gc.enable()
+        region.close()
     assert rss.peak - rss.baseline > 50
