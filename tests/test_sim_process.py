@@ -123,24 +123,34 @@ def test_memory_is_reported_and_the_child_is_gone_after_close():
         os.kill(pid, 0)
 
 
+def _resident_mapping(mib):
+    """``mib`` MiB of fresh anonymous memory, every page written: resident, and returned to the
+    kernel by ``close()``. (np.ones might reuse a hole in malloc's heap that is resident already,
+    and freeing it might keep the pages: see tests/test_resources.py.)"""
+    import mmap
+
+    region = mmap.mmap(-1, mib << 20)
+    np.frombuffer(region, np.uint8)[:] = 1
+    return region
+
+
 def test_the_simulators_peak_is_its_own_not_its_parents():
     """Linux carries getrusage's ru_maxrss across fork and exec; the figure must not."""
     from litebot.resources import peak_rss_mib
 
-    ballast = np.ones(400 * 2 ** 20 // 8)  # 400 MiB held by this process while the child starts
+    ballast = _resident_mapping(400)  # held by this process while the child starts
     with WorldProcess(DEFAULT_TRIAL, image_size=32, renderer="tiny") as robot:
         robot.capture()
     assert peak_rss_mib() > 400
     # a TinyRenderer world holds ~150-200 MiB (measured), far less than the 400 MiB parent
     assert robot.simulator_peak_rss_mib < 350, robot.simulator_peak_rss_mib
-    del ballast
+    ballast.close()
 
 
 def test_the_peak_can_start_afresh():
     from litebot.resources import peak_rss_mib, reset_peak_rss
 
-    ballast = np.ones(300 * 2 ** 20 // 8)
-    del ballast
+    _resident_mapping(300).close()  # the pages go back to the kernel at once
     before = peak_rss_mib()
     assert reset_peak_rss()  # Linux; the figure would otherwise span the process's life
     assert peak_rss_mib() < before - 250
