@@ -16,7 +16,13 @@ at 114 ms when it set its targets. The last lines give the probe before and afte
 their mean to 114 ms, and the totals divided by that ratio: what the run would have measured at
 the speed the targets were set at. Both verdicts are printed; the measured one is the figure.
 
+``--set NAME=VALUE`` (repeatable) changes a field of :class:`litebot.estimate.EstimateConfig` for
+the run, dotted into its dicts as ``litebot eval --set`` reads them (e.g.
+``--set features.fastThreshold=3``), so a candidate cut is timed and its errors shown by the same
+command; the defaults are the figure.
+
     .venv/bin/python benchmarks/vision_stages.py [--sizes 512 1024] [--repeats 15] [--warmup 2]
+        [--set NAME=VALUE ...]
 """
 
 from __future__ import annotations
@@ -30,8 +36,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from litebot.cli import _override  # noqa: E402
 from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
 from litebot.evaluate import REFERENCE_PROBE_MS, speed_probe_ms  # noqa: E402
+from litebot.settings import SettingError, with_setting  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
 #: Issue 4's budget for every stage after the render, ms, per image size: the worst object's.
@@ -84,17 +92,35 @@ def print_tables(size: int, rows) -> None:
               f"{rot:.1f} | {sym:.1f} |")
 
 
+def estimate_config(settings=()) -> EstimateConfig:
+    """The default :class:`EstimateConfig` with each ``(name, value)`` of ``settings`` set, names
+    dotted as :func:`litebot.settings.with_setting` reads them; :class:`SettingError` for an
+    unknown one."""
+    config = EstimateConfig()
+    for name, value in settings:
+        config = with_setting(config, name, value)
+    return config
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--warmup", type=int, default=2)
+    ap.add_argument("--set", type=_override, action="append", default=[], metavar="NAME=VALUE",
+                    help="an EstimateConfig field for this run, e.g. features.fastThreshold=3")
     args = ap.parse_args(argv)
+    try:
+        config = estimate_config(args.set)
+    except SettingError as e:
+        ap.error(f"--set: {e}")
+    if args.set:
+        print("settings: " + ", ".join(f"{name}={value!r}" for name, value in args.set))
     probe = [speed_probe_ms()]
     worst, median = {}, {}
     summary = []
     for size in args.sizes:
-        rows = run(size, args.repeats, EstimateConfig(), args.warmup)
+        rows = run(size, args.repeats, config, args.warmup)
         print_tables(size, rows)
         totals = [1000 * med["total"] for _, med, _, _ in rows.values()]
         worst[size], median[size] = max(totals), float(np.median(totals))
