@@ -36,10 +36,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from litebot.cli import _override  # noqa: E402
 from litebot.estimate import EstimateConfig, estimate_motion, prepare_demo  # noqa: E402
 from litebot.evaluate import REFERENCE_PROBE_MS, speed_probe_ms  # noqa: E402
-from litebot.settings import SettingError, with_setting  # noqa: E402
+from litebot.settings import SettingError, parse_setting, with_setting  # noqa: E402
 from tests.test_estimate import CASES, motion_errors, scene_pair  # noqa: E402
 
 #: Issue 4's budget for every stage after the render, ms, per image size: the worst object's.
@@ -92,6 +91,13 @@ def print_tables(size: int, rows) -> None:
               f"{rot:.1f} | {sym:.1f} |")
 
 
+def _setting(text: str) -> tuple:
+    try:
+        return parse_setting(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def estimate_config(settings=()) -> EstimateConfig:
     """The default :class:`EstimateConfig` with each ``(name, value)`` of ``settings`` set, names
     dotted as :func:`litebot.settings.with_setting` reads them; :class:`SettingError` for an
@@ -107,7 +113,7 @@ def main(argv=None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[512, 1024])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--warmup", type=int, default=2)
-    ap.add_argument("--set", type=_override, action="append", default=[], metavar="NAME=VALUE",
+    ap.add_argument("--set", type=_setting, action="append", default=[], metavar="NAME=VALUE",
                     help="an EstimateConfig field for this run, e.g. features.fastThreshold=3")
     args = ap.parse_args(argv)
     try:

@@ -297,15 +297,12 @@ def _jitter(text: str):
 
 
 def _override(text: str):
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}")
-    if value in ("None", "none"):  # Python's spelling of JSON's null, as the fields show it
-        return key, None
+    from .settings import parse_setting
+
     try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
+        return parse_setting(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE (e.g. image_size=256), got {text!r}") from None
 
 
 def add_eval_parser(subparsers):

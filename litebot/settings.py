@@ -10,9 +10,10 @@ fields or keys there are (:class:`SettingError`, a :class:`KeyError`).
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Sequence
 
-__all__ = ["SettingError", "with_setting", "setting_value"]
+__all__ = ["SettingError", "parse_setting", "with_setting", "setting_value"]
 
 
 class SettingError(KeyError):
@@ -71,3 +72,31 @@ def setting_value(config, name: str):
         except (KeyError, AttributeError):
             raise SettingError(f"no setting {name!r}: {type(obj).__name__} has no {part!r}") from None
     return obj
+
+
+def parse_setting(text: str) -> tuple:
+    """``(name, value)`` from ``"NAME=VALUE"``, as ``--set`` takes it on the command line: the
+    value read as JSON (``6``, ``2.5``, ``true``, ``[1, 2]``, ``null``), ``None``/``none`` as
+    None, anything else as the string itself.
+
+    Raises
+    ------
+    ValueError
+        Text without an ``=``.
+
+    Examples
+    --------
+    >>> parse_setting("estimate.n_yaw=6"), parse_setting("method=orb")
+    (('estimate.n_yaw', 6), ('method', 'orb'))
+    >>> parse_setting("align.window_margin=None")
+    ('align.window_margin', None)
+    """
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise ValueError(f"a setting is NAME=VALUE (e.g. image_size=256), got {text!r}")
+    if value in ("None", "none"):  # Python's spelling of JSON's null, as the fields show it
+        return name, None
+    try:
+        return name, json.loads(value)
+    except json.JSONDecodeError:
+        return name, value

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from litebot.cli import _override
 from litebot.estimate import EstimateConfig
-from litebot.settings import SettingError
+from litebot.settings import SettingError, parse_setting
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "vision_stages.py"
 
@@ -24,8 +23,8 @@ bench = _load()
 
 
 def test_settings_reach_the_config_dotted_into_its_dicts():
-    config = bench.estimate_config([_override("features.fastThreshold=3"), _override("n_yaw=6"),
-                                    _override("icp_accept_m=None")])
+    config = bench.estimate_config([parse_setting("features.fastThreshold=3"),
+                                    parse_setting("n_yaw=6"), parse_setting("icp_accept_m=None")])
     assert config.features == {**EstimateConfig().features, "fastThreshold": 3}
     assert config.n_yaw == 6 and config.icp_accept_m is None
     assert bench.estimate_config() == EstimateConfig()  # no --set: the defaults, the figure
@@ -40,3 +39,6 @@ def test_an_unknown_setting_is_refused_before_any_run(capsys, monkeypatch):
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert "--set" in err and "nyaw" in err and "n_yaw" in err  # what exists is named
+    with pytest.raises(SystemExit) as stop:
+        bench.main(["--set", "n_yaw"])
+    assert stop.value.code == 2 and "NAME=VALUE" in capsys.readouterr().err
