@@ -18,10 +18,6 @@ OBJECT_COLOURS = {"lego": "tab:red", "mug": "tab:blue", "ball": "tab:cyan", "jen
                   "domino": "tab:green"}
 
 
-def _figure(figsize):
-    return bare_figure(figsize)
-
-
 def _curves(curves) -> list:
     return list(curves.values()) if isinstance(curves, Mapping) else list(curves)
 
@@ -65,7 +61,7 @@ def draw_svd_steps(axes: Sequence, M: np.ndarray) -> tuple:
 
 def svd_figure(M: np.ndarray):
     """:func:`draw_svd_steps` on a fresh 1x4 figure."""
-    fig = _figure((12, 3.2))
+    fig = bare_figure((12, 3.2))
     draw_svd_steps(fig.subplots(1, 4), M)
     fig.tight_layout()
     return fig
@@ -114,7 +110,7 @@ def draw_sensitivity(axes: Sequence, curves, band: bool = False) -> None:
 
 def sensitivity_figure(curves, band: bool = False):
     """:func:`draw_sensitivity` on a fresh 1x2 figure."""
-    fig = _figure((11, 4))
+    fig = bare_figure((11, 4))
     draw_sensitivity(fig.subplots(1, 2), curves, band=band)
     fig.tight_layout()
     return fig
@@ -150,7 +146,7 @@ def draw_slopes(ax, tables: Mapping, guides: bool = True) -> None:
 
 def slope_figure(tables_by_title: Mapping):
     """One axes per entry of ``{title: {name: SlopeTable}}``, side by side."""
-    fig = _figure((5.5 * len(tables_by_title), 4))
+    fig = bare_figure((5.5 * len(tables_by_title), 4))
     axes = np.atleast_1d(fig.subplots(1, len(tables_by_title)))
     for ax, (title, tables) in zip(axes, tables_by_title.items()):
         draw_slopes(ax, tables)

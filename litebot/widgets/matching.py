@@ -31,10 +31,6 @@ def _render(figure):
     return figure_png(figure, dpi=72)
 
 
-def _figure(size, rows=1, cols=1, **kwargs):
-    return bare_figure(size, rows, cols, **kwargs)
-
-
 class _Cache(OrderedDict):
     """A small least-recently-used cache: slider positions visited again cost nothing."""
 
@@ -137,7 +133,7 @@ def keypoint_panel(image, depth=None, K=None):
                                        description="foreground mask (from depth)"),
     }
     _style(controls)
-    figure, ax = _figure(KEYPOINT_PANEL_SIZE)
+    figure, ax = bare_figure(KEYPOINT_PANEL_SIZE, 1)
     image_widget = widgets.Image(format="png")
     readout = widgets.HTML()
     features_cache = _Cache()
@@ -238,7 +234,7 @@ def matching_panel(obs_live, obs_demo, foreground=False, detector=None):
         "grid": widgets.Checkbox(value=True, description="draw GMS grid"),
     }
     _style(controls)
-    figure, ax = _figure(PANEL_SIZE)
+    figure, ax = bare_figure(PANEL_SIZE, 1)
     image_widget = widgets.Image(format="png")
     readout = widgets.HTML()
     bf_cache = _Cache()
@@ -358,11 +354,9 @@ def filter_panel(obs_live, obs_demo, foreground=False, detector=None, gms_params
                                         value="simulator", description="labels"),
     }
     _style(controls)
-    figure = _figure(FILTER_PANEL_SIZE)[0]
+    figure = bare_figure(FILTER_PANEL_SIZE)
     # the matches across the top, the two curves side by side under them: a column's width
     grid = figure.add_gridspec(2, 2, height_ratios=[1.5, 1])
-    for ax in list(figure.axes):
-        figure.delaxes(ax)
     ax_matches = figure.add_subplot(grid[0, :])
     ax_curve, ax_diff = figure.add_subplot(grid[1, 0]), figure.add_subplot(grid[1, 1])
     image_widget = widgets.Image(format="png")

@@ -77,7 +77,8 @@ def noise_panel(studies, runs=None, name=None, kind="coordinate", keypoints=None
 
     from litebot.noise import default_runs, noise_curve
     from litebot.sim.groundtruth import THESIS_KEYPOINTS
-    from litebot.viz.noise import _figure, draw_noise_panel
+    from litebot.viz import bare_figure
+    from litebot.viz.noise import draw_noise_panel
 
     name = _check_noise_choice(studies, name, kind)
     runs = default_runs(200, 30) if runs is None else int(runs)
@@ -87,7 +88,7 @@ def noise_panel(studies, runs=None, name=None, kind="coordinate", keypoints=None
 
     k0 = initial_k(name) if keypoints is None else int(keypoints)
     controls = _noise_controls(widgets, list(studies), name, kind, k0, studies[name].count)
-    figure = _figure((10, 3.6))
+    figure = bare_figure((10, 3.6))
     axes = figure.subplots(1, 2)
     image = widgets.Image(format="png")
     readout = widgets.HTML()
